@@ -1,23 +1,25 @@
-# pepperjax prototype1: Prototype I's lab test (Table 3-1) and the DBSCAN timing, on the twin
+# pepperjax prototype1: Prototype I's lab test (Table 3-1), greenhouse fits, DBSCAN timing (twin)
+# (the same study as: pepperjax tables scenario=prototype1)
 defaults:
   - base_prototype1      # the typed schema (pepperjax_apps.prototype1.Prototype1Conf)
   - _self_
 
 lab:
-  seed: 1                # the reported seed (the pipeline was developed on seed 0)
-  repeats: 5             # scans per Table 3-1 setting
+  seed: 1                # the datasets' seed (the pipeline was developed on seed 0)
+  repeats: 10            # tables per rig, one scan per setting each (as the thesis's one table)
   rigs: [ideal, thesis]  # pepperjax.sim.prototype1.RIGS
   registrations: [icp]   # icp: the thesis's SVD fit with closest-point pairs; cpd: CPD rigid
   angles_deg: [90, 75, 60]
   tolerance_deg: 2.0     # thesis-like rig vs the thesis's mean |error| per set angle
+  n_greenhouse: 1        # two-fruit greenhouse scenes per dataset (Fig. 3-6/3-7)
 
 timing:
   enabled: true
-  rig: thesis
   seed: 7
   subset_points: 6422
 
-figures: true           # fig_lab_fit.png: one scan and its fit (front, isometric)
+dataset_path: null      # an existing dataset of `pepperjax simulate prototype1` (null: cached twins)
+figures: true           # fig_3_6_front.png, fig_3_7_isometric.png: the greenhouse fits
 progress: true
 
 hydra:

@@ -48,6 +48,7 @@ from ._status import Status
 from .models import TruncatedCone
 
 __all__ = [
+    "GREENHOUSE_MODEL",
     "TABLE_3_1_COLUMNS",
     "THESIS_DBSCAN_TIMING",
     "ICPResult",
@@ -55,14 +56,19 @@ __all__ = [
     "Prototype1Result",
     "axis_roll_pitch",
     "cluster_in_segment",
+    "config_from_mapping",
     "crop",
     "dbscan_labels",
     "estimate",
+    "estimate_dataset",
+    "estimate_measurement",
     "fit_cpd",
     "icp",
     "initial_pose",
+    "lab_row",
     "mean_abs_error_per_angle",
     "model_samples",
+    "points_of",
     "table_3_1",
     "table_angles",
     "thesis_table_3_1",
@@ -85,7 +91,14 @@ class Prototype1Config:
         Camera centre minus the laser centre in M at one slider position (§3.2.1: approx. 65 mm
         vertical and 5 mm horizontal distance).
     model_radius_mm, model_length_mm : float
-        The lab's cylinder model (a :class:`~pepperjax.models.TruncatedCone` with equal radii).
+        The model's bottom radius and length: the lab's cylinder (a
+        :class:`~pepperjax.models.TruncatedCone` with equal radii).
+    model_top_radius_mm : float or None
+        The model's top radius (None: ``model_radius_mm``, a cylinder). The greenhouse model of
+        §3.2.3, "a half of truncated cone surface with 80mm height and 50 and 30mm top and
+        bottom diameter", is :data:`GREENHOUSE_MODEL`.
+    caps : bool
+        Add both end discs, whole, to the model samples (the lab's closed cylinder).
     n_angle, n_height : int
         Model surface samples (visible half) on (angle, height).
     registration : {"icp", "cpd"}
@@ -104,6 +117,8 @@ class Prototype1Config:
     camera_offset_mm: tuple[float, float, float] = (5.0, 0.0, 65.0)
     model_radius_mm: float = 30.0
     model_length_mm: float = 120.0
+    model_top_radius_mm: float | None = None
+    caps: bool = True
     n_angle: int = 80
     n_height: int = 120
     registration: str = "icp"
@@ -119,14 +134,19 @@ class Prototype1Config:
             v = float(getattr(self, name))
             if not (np.isfinite(v) and v > 0):
                 raise InputError(name, v, "must be a positive finite number")
+        top = self.model_top_radius_mm
+        if top is not None and not (np.isfinite(float(top)) and float(top) > 0):
+            raise InputError("model_top_radius_mm", top, "must be a positive finite number or None")
         for name in ("min_pts", "nc", "nr", "n_angle", "n_height", "icp_max_iter"):
             if int(getattr(self, name)) < 1:
                 raise InputError(name, getattr(self, name), "must be >= 1")
 
     @property
     def model(self) -> TruncatedCone:
-        """The cylinder model in F (axis ``z`` from 0 to ``length``, visible half ``x <= 0``)."""
-        return TruncatedCone(self.model_radius_mm, self.model_radius_mm, self.model_length_mm)
+        """The model in F (axis ``z`` from 0 to ``length``, visible half ``x <= 0``)."""
+        top = self.model_top_radius_mm
+        r_top = self.model_radius_mm if top is None else top
+        return TruncatedCone(self.model_radius_mm, r_top, self.model_length_mm)
 
 
 class ICPResult(NamedTuple):
@@ -216,13 +236,16 @@ def model_samples(cfg: Prototype1Config) -> np.ndarray:
     cylinder shows the laser one of its ends, back half included; without them ICP pulls the
     side onto the end points and biases pitch)."""
     side, _ = cfg.model.grid_polar(cfg.n_angle, cfg.n_height)
-    r, L = cfg.model_radius_mm, cfg.model_length_mm
-    rr, pp = np.meshgrid(
-        np.linspace(0, r, 9), np.linspace(0, 2 * np.pi, 2 * cfg.n_angle), indexing="ij"
-    )
-    disc = np.stack([-rr * np.sin(pp), rr * np.cos(pp), np.zeros_like(rr)], -1).reshape(-1, 3)
-    caps = [disc, disc + np.array([0.0, 0.0, L])]
-    return np.concatenate([np.asarray(side, np.float64), *caps])
+    if not cfg.caps:
+        return np.asarray(side, np.float64)
+    m = cfg.model
+    caps = []
+    for r, z in ((float(m.r_bottom), 0.0), (float(m.r_top), cfg.model_length_mm)):
+        rr, pp = np.meshgrid(
+            np.linspace(0, r, 9), np.linspace(0, 2 * np.pi, 2 * cfg.n_angle), indexing="ij"
+        )
+        caps.append(np.stack([-rr * np.sin(pp), rr * np.cos(pp), np.full_like(rr, z)], -1))
+    return np.concatenate([np.asarray(side, np.float64), *(c.reshape(-1, 3) for c in caps)])
 
 
 def initial_pose(model: np.ndarray, target: np.ndarray) -> geometry.Transform:
@@ -471,3 +494,190 @@ def mae_sampling_range(rows, *, n_draws: int = 2000, seed: int = 0, q=(0.05, 0.9
     lo, hi = (ref.copy(), ref.copy())
     lo[:], hi[:] = np.quantile(d, q[0], axis=0), np.quantile(d, q[1], axis=0)
     return lo, hi
+
+
+def lab_row(
+    set_roll_deg: float, set_pitch_deg: float, roll_deg: float, pitch_deg: float, **extra: Any
+) -> dict[str, Any]:
+    """One row of a Table 3-1-like table from eq. 3-13/3-14 angles (deg): set, calculated
+    (:func:`table_angles`) and error = set - calculated, plus ``extra`` columns."""
+    calc_roll, calc_pitch = (float(v) for v in table_angles(roll_deg, pitch_deg))
+    return {
+        **{k: v for k, v in extra.items() if k in ("rig", "repeat", "status")},
+        "set_roll_deg": float(set_roll_deg), "set_pitch_deg": float(set_pitch_deg),
+        "calc_roll_deg": calc_roll, "calc_pitch_deg": calc_pitch,
+        "err_roll_deg": float(set_roll_deg) - calc_roll,
+        "err_pitch_deg": float(set_pitch_deg) - calc_pitch,
+        **{k: v for k, v in extra.items() if k not in ("rig", "repeat", "status")},
+    }  # fmt: skip
+
+
+# ----------------------------------------------------------------------------------------------
+# the pipeline option on a dataset (pepperjax.io measurements)
+
+#: §3.2.3's greenhouse model: "a half of truncated cone surface with 80mm height and 50 and 30mm
+#: top and bottom diameter respectively" (no end discs).
+GREENHOUSE_MODEL = Prototype1Config(
+    model_radius_mm=15.0, model_top_radius_mm=25.0, model_length_mm=80.0, caps=False
+)
+
+_MODEL_KEYS = ("model_radius_mm", "model_top_radius_mm", "model_length_mm", "caps")
+
+
+def config_from_mapping(values: Any) -> dict[str, Prototype1Config]:
+    """The ``pipeline=prototype1`` option (a plain mapping) as one estimator config per target
+    model: ``{"cylinder": ..., "cone": ...}``.
+
+    Keys: :class:`Prototype1Config`'s fields except the model's (``name`` ignored), plus
+    ``cylinder`` / ``cone`` mappings of model fields overriding the lab cylinder's and
+    :data:`GREENHOUSE_MODEL`'s. An unknown key raises :class:`~pepperjax.InputError` naming it.
+    """
+    import dataclasses
+
+    d = dict(values or {})
+    d.pop("name", None)
+    models = {
+        "cylinder": dict(d.pop("cylinder", None) or {}),
+        "cone": dict(d.pop("cone", None) or {}),
+    }
+    known = {f.name for f in dataclasses.fields(Prototype1Config)} - {"sources", *_MODEL_KEYS}
+    for k in d:
+        if k not in known:
+            raise InputError(f"pipeline.{k}", d[k], f"unknown key; known: {sorted(known)}")
+    if "camera_offset_mm" in d:
+        d["camera_offset_mm"] = tuple(float(v) for v in d["camera_offset_mm"])
+    base = {"cylinder": Prototype1Config(), "cone": GREENHOUSE_MODEL}
+    out = {}
+    for name, over in models.items():
+        for k in over:
+            if k not in _MODEL_KEYS:
+                raise InputError(f"pipeline.{name}.{k}", over[k], f"known: {list(_MODEL_KEYS)}")
+        out[name] = dataclasses.replace(base[name], **d, **over)
+    return out
+
+
+def points_of(m: Any) -> np.ndarray:
+    """The cloud of a :class:`pepperjax.io.Measurement` in M: ``(r cos theta, r sin theta, h)``
+    per beam and slice, no-return beams dropped."""
+    r = np.asarray(m.ranges_mm, np.float64)
+    th = np.asarray(m.angles_rad, np.float64)
+    h = np.broadcast_to(np.asarray(m.heights_mm, np.float64)[:, None], r.shape)
+    P = np.stack([r * np.cos(th), r * np.sin(th), h], -1).reshape(-1, 3)
+    return P[np.isfinite(P).all(1)]
+
+
+def _camera_centre(m: Any) -> np.ndarray:
+    """Camera centre in M at registration: ``P_C = R (P_M - (0, 0, h)) + t = 0``."""
+    R, t = (np.asarray(v, np.float64) for v in m.camera_from_lidar)
+    return np.array([0.0, 0.0, float(m.image_height_mm)]) - R.T @ t
+
+
+def estimate_measurement(
+    m: Any, cfgs: dict[str, Prototype1Config] | None = None, *, target_model: str | None = None
+) -> Any:
+    """Prototype I on one :class:`pepperjax.io.Measurement` -> a
+    :class:`pepperjax.pipeline.PoseEstimate` (method ``prototype1-icp`` / ``prototype1-cpd``).
+
+    §3.2.2 step 2, the target segment, is the image's detected segment
+    (:func:`pepperjax.vision.select_target`) whose centroid row is nearest the centre row (the
+    camera was moved until the target was centred). The image's size and ``camera.fc[0]`` replace
+    ``nc``, ``nr``, ``fc`` of the config. The model: ``target_model`` or the measurement's
+    ``metadata["target_model"]`` (``cylinder`` in the lab test, ``cone`` otherwise). Angles in rad
+    (eq. 3-13..3-15 of the spin-free rotation, yaw 0). Never raises on a bad measurement: the
+    status says what went wrong.
+    """
+    import dataclasses
+    import time
+    import traceback
+
+    from . import vision
+    from .pipeline import PoseEstimate
+
+    cfgs = cfgs or config_from_mapping({})
+    kind = target_model or str((m.metadata or {}).get("target_model", "cone"))
+    if kind not in cfgs:
+        raise InputError("target_model", kind, f"expected one of {sorted(cfgs)}")
+    cfg = cfgs[kind]
+    method = f"prototype1-{cfg.registration}"
+    t0 = time.perf_counter()
+    try:
+        img = np.asarray(m.image)
+        cfg = dataclasses.replace(cfg, nc=img.shape[1], nr=img.shape[0],
+                                  fc=float(np.asarray(m.camera.fc)[0]))  # fmt: skip
+        tgt = vision.select_target(img, m.camera, centre_row=img.shape[0] / 2)
+        if tgt is None:
+            return PoseEstimate(m.id, method, Status.NO_TARGET, reason="no segment in the image")
+        pts = points_of(m)
+        t1 = time.perf_counter()
+        res = estimate(pts, tgt.mask, _camera_centre(m), cfg)
+        timings = {"segment": t1 - t0, "estimate": time.perf_counter() - t1}
+        if res.status != Status.OK:
+            return PoseEstimate(m.id, method, res.status, reason=f"prototype1: {res.status}",
+                                n_points=len(pts), n_segment=int(tgt.area),
+                                n_clusters=res.n_clusters, timings_s=timings)  # fmt: skip
+        model = cfg.model
+        axis = np.asarray(stem.fruit_axis(res.transform, model), float)
+        top = np.asarray(stem.transformed_top(res.transform, model), float)
+        fit = ICPResult(res.transform, res.rms_mm, 0, True)
+        return PoseEstimate(
+            m.id, method, Status.OK, result=fit, cutting_point=np.asarray(res.stem_mm, float),
+            top_centre=top, axis=axis, roll=float(np.radians(res.roll_deg)),
+            pitch=float(np.radians(res.pitch_deg)), yaw=0.0, n_points=len(pts),
+            n_segment=int(tgt.area), n_clusters=res.n_clusters, n_cluster=res.n_points,
+            timings_s=timings,
+        )  # fmt: skip
+    except Exception as exc:  # one bad measurement never kills a run
+        return PoseEstimate(m.id, method, Status.ERROR, reason=f"{type(exc).__name__}: {exc}",
+                            error_trace=traceback.format_exc())  # fmt: skip
+
+
+def estimate_dataset(
+    dataset: Any,
+    cfgs: dict[str, Prototype1Config] | None = None,
+    *,
+    ids: Any = None,
+    progress: Any = None,
+    keep_measurements: bool = False,
+) -> Any:
+    """Every measurement of a dataset through Prototype I: a
+    :class:`pepperjax.evaluation.DatasetRun` (rows in the results schema; no platform frame, so
+    the ``P``-frame columns are NaN and ``err3d_m_mm`` is the cutting point's error in M).
+    An unreadable file gets a row with status ``unreadable``."""
+    from .evaluation import DatasetRun, estimate_rows
+    from .pipeline import PoseEstimate
+
+    ids = list(dataset.ids if ids is None else ids)
+    estimates, infos = [], {}
+    for mid in ids:
+        try:
+            m = dataset.get(mid)
+        except Exception as exc:  # an unreadable file never stops the run
+            estimates.append(PoseEstimate(mid, "prototype1", Status.UNREADABLE,
+                                          reason=f"{type(exc).__name__}: {exc}"))  # fmt: skip
+        else:
+            estimates.append(estimate_measurement(m, cfgs))
+            infos[m.id] = m if keep_measurements else _Light.of(m)
+        if progress is not None:
+            progress.update(1)
+    rows = estimate_rows(estimates, infos, to_platform=None)
+    for col, key in (("set_roll_deg", "set_roll_deg"), ("set_pitch_deg", "set_pitch_deg"),
+                     ("repeat", "repeat"), ("scenario", "scenario"), ("rig", "rig")):  # fmt: skip
+        rows[col] = [(infos[i].metadata or {}).get(key) if i in infos else None
+                     for i in rows["measurement_id"]]  # fmt: skip
+    return DatasetRun(rows, estimates, infos)
+
+
+class _Light(NamedTuple):
+    """What the rows and figures need of a measurement (no image)."""
+
+    id: str
+    metadata: dict
+    truth: Any
+    image_height_mm: float
+    camera: Any
+    camera_from_lidar: Any
+
+    @classmethod
+    def of(cls, m: Any) -> _Light:
+        return cls(m.id, dict(m.metadata), m.truth, m.image_height_mm, m.camera,
+                   m.camera_from_lidar)  # fmt: skip

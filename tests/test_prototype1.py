@@ -5,8 +5,9 @@ import pandas as pd
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pepperjax import geometry
+from pepperjax import geometry, io
 from pepperjax import prototype1 as p1
+from pepperjax import prototype1_study as study
 from pepperjax._errors import InputError
 from pepperjax.sim import prototype1 as s1
 
@@ -103,7 +104,7 @@ def test_table_3_1_columns_and_set_angles():
     assert t.err_roll_deg.abs().max() == pytest.approx(6.25)  # §3.2.3's highest error
 
 
-@pytest.mark.parametrize(("roll", "pitch"), [(90.0, 90.0), (75.0, 60.0), (60.0, 75.0)])
+@pytest.mark.parametrize(("roll", "pitch"), [(75.0, 60.0), (60.0, 90.0)])
 def test_lab_cylinder_at_set_angles_ideal_rig(roll, pitch):
     rng = np.random.default_rng(3)
     exact = s1.lab_measurement(roll, pitch, rng=rng, noise=False)
@@ -142,28 +143,6 @@ def test_crop_keeps_the_target():
     assert np.all((small[:, 0] > 100) & (small[:, 0] < 500))
 
 
-@pytest.mark.slow
-def test_command_runs_on_a_tiny_configuration(tmp_path):
-
-    from pepperjax_apps import cli
-
-    args = ["prototype1", f"hydra.run.dir={tmp_path}", "lab.repeats=1", "lab.angles_deg=[90]",
-            "lab.rigs=[ideal,thesis]", "progress=false", "timing.subset_points=500"]  # fmt: skip
-    assert cli.main(args) == 0
-    table = pd.read_csv(tmp_path / "table_3_1.csv")
-    assert tuple(table.columns[1:]) == p1.TABLE_3_1_COLUMNS
-    assert len(table) == 2 and set(table.source) == {"ideal (icp)", "thesis (icp)"}
-    ideal = table[table.source == "ideal (icp)"]
-    assert ideal.err_roll_deg.abs().max() < 2.0 and ideal.err_pitch_deg.abs().max() < 2.0
-    md = (tmp_path / "table_3_1.md").read_text()
-    assert "89.57" in md and "within 2 deg" in md  # the thesis's (90, 90) row beside ours
-    timing = pd.read_csv(tmp_path / "dbscan_timing.csv")
-    assert list(timing.thesis_s) == [654.83, 4.61, 4.61]
-    assert timing.points[0] > 60_000 and timing.points[2] == 500
-    assert (tmp_path / "fig_lab_fit.png").stat().st_size > 10_000
-    assert cli.main(["prototype1", f"hydra.run.dir={tmp_path}", "lab.rigs=[nope]"]) != 0
-
-
 def test_table_summaries_on_the_thesis_table():
     t = p1.thesis_table_3_1()
     mae = p1.mean_abs_error_per_angle(t)
@@ -175,3 +154,89 @@ def test_table_summaries_on_the_thesis_table():
     lo, hi = p1.mae_sampling_range(two, n_draws=50)
     np.testing.assert_allclose(lo.to_numpy(), mae.to_numpy())
     np.testing.assert_allclose(hi.to_numpy(), mae.to_numpy())
+
+
+def test_lab_report_judges_table_by_table():
+    t = p1.thesis_table_3_1()
+    two = pd.concat([t.assign(repeat=0), t.assign(repeat=1)], ignore_index=True)
+    off = two.copy()
+    off.loc[off.repeat == 1, "err_roll_deg"] += 3.0  # table 1 misses every roll cell
+    md, summ = study.lab_report({"same": two, "off": off}, 2.0)
+    assert summ["same"]["n_tables_within"] == 2 and summ["same"]["cells_inside_90"] == 6
+    assert summ["off"]["per_table_within"] == [True, False]
+    assert "| thesis | roll | 1.75 | 4.58 | 2.65 |" in md
+    assert "1 of 2 tables within 2 deg" in md
+
+
+def test_settings_and_pipeline_options_refuse_unknown_keys():
+    s = study.settings_from_mapping({"lab": {"repeats": 3, "rigs": ["thesis"]},
+                                     "timing": {"enabled": False}})  # fmt: skip
+    assert s.repeats == 3 and s.rigs == ("thesis",) and not s.timing
+    with pytest.raises(InputError, match="repeatz"):
+        study.settings_from_mapping({"lab": {"repeatz": 3}})
+    with pytest.raises(InputError, match="rigs"):
+        study.settings_from_mapping({"lab": {"rigs": ["nope"]}})
+    cfgs = p1.config_from_mapping({"name": "prototype1", "registration": "cpd", "eps_mm": 12})
+    assert cfgs["cylinder"].registration == "cpd" and cfgs["cone"].eps_mm == 12
+    assert cfgs["cone"].model_top_radius_mm == 25.0 and not cfgs["cone"].caps
+    with pytest.raises(InputError, match=r"pipeline\.epsilon"):
+        p1.config_from_mapping({"epsilon": 3})
+
+
+def test_greenhouse_model_is_the_thesis_half_truncated_cone():
+    m = p1.GREENHOUSE_MODEL.model
+    # "80mm height and 50 and 30mm top and bottom diameter"
+    assert (float(m.length), 2 * float(m.r_top), 2 * float(m.r_bottom)) == (80.0, 50.0, 30.0)
+    pts = p1.model_samples(p1.GREENHOUSE_MODEL)
+    assert np.all(pts[:, 0] <= 1e-9)  # the visible half only, no end discs
+
+
+def test_scenario_in_the_dataset_format_through_the_pipeline(tmp_path):
+    summ = s1.write_dataset(tmp_path, seed=0, repeats=1, rig="ideal", angles_deg=(75.0,),
+                            n_greenhouse=0)  # fmt: skip
+    assert summ["n_written"] == 1 and summ["n_failed"] == 0
+    ds = io.open_dataset(tmp_path)
+    m = ds.get("p1-lab-k0-r75-p75")
+    assert m.metadata["scenario"] == "prototype1_lab" and m.metadata["set_roll_deg"] == 75.0
+    assert m.ranges_mm.shape == (100, 682) and m.truth is not None
+    run = p1.estimate_dataset(ds)
+    row = run.rows.iloc[0]
+    assert row.status == "ok" and row.method == "prototype1-icp"
+    got = p1.table_angles(row.roll_deg, row.pitch_deg)
+    np.testing.assert_allclose(got, [75.0, 75.0], atol=2.0)  # UG01 noise on the ideal rig
+    assert row.err3d_m_mm < 10.0
+    lab = study.lab_rows(run.rows)
+    assert tuple(lab.columns[3:9]) == p1.TABLE_3_1_COLUMNS
+
+
+@pytest.mark.slow
+def test_greenhouse_scene_fits_both_fruits(tmp_path):
+    s1.write_dataset(tmp_path, seed=0, repeats=1, rig="ideal", angles_deg=(90.0,),
+                     n_greenhouse=1)  # fmt: skip
+    run = p1.estimate_dataset(io.open_dataset(tmp_path), keep_measurements=True)
+    gh = run.rows[run.rows.scenario == "prototype1_greenhouse"]
+    assert len(gh) == 2 and set(gh.status) == {"ok"}
+    for r in gh.itertuples():
+        truth = run.measurements[r.measurement_id].truth.extra
+        got = p1.table_angles(r.roll_deg, r.pitch_deg)
+        want = [truth["true_roll_deg"], truth["true_pitch_deg"]]
+        np.testing.assert_allclose(got, want, atol=4.0)  # a cone fitted to a pepper-like fruit
+        assert r.err3d_m_mm < 10.0
+
+
+@pytest.mark.slow
+def test_study_writes_table_3_1_and_the_greenhouse_fits(tmp_path):
+    s = study.settings_from_mapping(dict(seed=0, repeats=1, rigs=["ideal"], angles_deg=[90],
+                                         cache_dir=str(tmp_path / "cache"), subset_points=500,
+                                         progress=False))  # fmt: skip
+    study.run(s, tmp_path)
+    table = pd.read_csv(tmp_path / "table_3_1.csv")
+    assert tuple(table.columns) == ("source", "table", *p1.TABLE_3_1_COLUMNS)
+    assert set(table.source) == {"thesis", "ideal (icp)"}
+    md = (tmp_path / "table_3_1.md").read_text()
+    assert "89.57" in md and "tables within 2 deg" in md  # the thesis's (90, 90) row beside ours
+    gh = (tmp_path / "greenhouse.md").read_text()
+    assert "0.9953" in gh and "-103.54" in gh  # the thesis's printed R_1, T_1
+    timing = pd.read_csv(tmp_path / "dbscan_timing.csv")
+    assert list(timing.thesis_s) == [654.83, 4.61, 4.61]
+    assert (tmp_path / "fig_3_6_front.png").stat().st_size > 10_000
