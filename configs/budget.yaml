@@ -1,6 +1,6 @@
 # pepperjax budget: each error source of a rig profile on alone / off with the rest on
 defaults:
-  - base_budget          # the typed schema (pepperjax_apps.schema.BudgetAppConf)
+  - base_budget          # the typed schema (pepperjax.config.schema.BudgetAppConf)
   - dataset: angle_test
   - vision: thesis
   - cloud: thesis

@@ -1,6 +1,6 @@
 # pepperjax estimate: every measurement of a dataset through the pipeline -> results.parquet
 defaults:
-  - base_estimate        # the typed schema (pepperjax_apps.schema.EstimateConf)
+  - base_estimate        # the typed schema (pepperjax.config.schema.EstimateConf)
   - dataset: angle_test
   - vision: thesis
   - cloud: thesis

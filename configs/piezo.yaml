@@ -1,6 +1,6 @@
 # pepperjax piezo sweep|stability|detect: the piezo touch sensor's tests (thesis §4.4.5)
 defaults:
-  - base_piezo         # the typed schema (pepperjax_apps.schema.PiezoConf)
+  - base_piezo         # the typed schema (pepperjax.config.schema.PiezoConf)
   - piezo_task: sweep
   - _self_
 

@@ -1,7 +1,7 @@
 # pepperjax simulate SCENARIO out_dir=DIR seed=S n_fruits=K [angles_deg=[...]]
 #   SCENARIO: angle_test (10 lab fruits x 7 x 7 platform poses) | greenhouse (occluded scenes)
 defaults:
-  - base_simulate      # the typed schema (pepperjax_apps.schema.SimulateConf)
+  - base_simulate      # the typed schema (pepperjax.config.schema.SimulateConf)
   - scenario: angle_test
   - _self_
 

@@ -1,7 +1,8 @@
 """The Hydra apps of pepperjax, installed as ``pepperjax_apps``: each ``cfg -> library call ->
-write``; the ``pepperjax`` command line is :mod:`pepperjax_apps.cli`, the typed configs are
-:mod:`pepperjax_apps.schema` (registered in Hydra's ConfigStore on import)."""
+write``; the ``pepperjax`` command line is :mod:`pepperjax_apps.cli`. The typed configs are
+:mod:`pepperjax.config.schema`, registered in Hydra's ConfigStore when this package is imported.
+No app imports another; the dispatcher imports them all."""
 
-from .schema import register as _register
+from pepperjax.config import register as _register
 
 _register()

@@ -17,10 +17,9 @@ from typing import Any
 import pandas as pd
 
 from pepperjax import budget, evaluation, io, rigfit
+from pepperjax.config import pipeline_config, to_plain
 from pepperjax.sim import profiles
 from pepperjax.sim.builtin import builtin_dataset
-
-from ._common import pipeline_config, to_container
 
 log = logging.getLogger("pepperjax.budget")
 
@@ -29,7 +28,7 @@ __all__ = ["run"]
 
 def _estimate(path: Path, cfg: Any) -> evaluation.DatasetRun:
     return evaluation.estimate_dataset(
-        io.open_dataset(path), pipeline_config(cfg), methods=["affine", "rigid"]
+        io.open_dataset(path), pipeline_config(to_plain(cfg)), methods=["affine", "rigid"]
     )
 
 
@@ -65,13 +64,15 @@ def _figure(shares: pd.DataFrame, path: Path) -> None:
 def run(cfg: Any) -> dict[str, Any]:
     """Hydra task of ``pepperjax budget``."""
     out = Path.cwd()
-    prof = profiles.from_config(to_container(cfg.get("rig")))
+    prof = profiles.from_config(to_plain(cfg.get("rig")))
     cache = str(cfg.dataset.cache_dir)
     b = cfg.budget
     # post-hoc part: one simulation without the rigid motions
     sim_prof = prof.without_rigid_motions()
     res = _estimate(_dataset(b.posthoc, cache, sim_prof), cfg)
-    signed = rigfit.signed_table(res.estimates, res.measurements, pipeline_config(cfg).model)
+    signed = rigfit.signed_table(
+        res.estimates, res.measurements, pipeline_config(to_plain(cfg)).model
+    )
     values = {name: getattr(prof, name) for name, _, _ in rigfit.PARAMS}
     post = budget.posthoc_budget(signed, values, code=prof.stem_definition == "code")
     post.to_csv(out / "budget_posthoc.csv", index=False, float_format="%.2f")

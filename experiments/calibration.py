@@ -28,14 +28,13 @@ __all__ = ["run"]
 
 def _table(path: Path, name: str, cfg: Any, c: Any, method: Any, cache: Path) -> pd.DataFrame:
     from pepperjax import io
+    from pepperjax.config import pipeline_config, to_plain
     from pepperjax.posterior import ModelOptions, StemPrior, calibration
 
-    from ._common import pipeline_config, to_container
-
     key = json.dumps(
-        {k: to_container(cfg[k]) for k in ("vision", "cloud", "model", "cpd")}
+        {k: to_plain(cfg[k]) for k in ("vision", "cloud", "model", "cpd")}
         | {"path": str(path), "methods": list(c.cpd_methods), "posterior": repr(method),
-           "options": to_container(c.options), "prior": to_container(c.prior)},
+           "options": to_plain(c.options), "prior": to_plain(c.prior)},
         sort_keys=True, default=str,
     )  # fmt: skip
     out = cache / f"table-{name}-{hashlib.sha1(key.encode()).hexdigest()[:10]}.parquet"
@@ -43,12 +42,12 @@ def _table(path: Path, name: str, cfg: Any, c: Any, method: Any, cache: Path) ->
         return pd.read_parquet(out)
     t0 = time.perf_counter()
     ds = io.open_dataset(path)
-    pcfg = pipeline_config(cfg)
+    pcfg = pipeline_config(to_plain(cfg))
     cases = calibration.collect_cases((ds.get(i) for i in ds.ids), pcfg, dataset=name,
                                       methods=tuple(c.cpd_methods))  # fmt: skip
     table = calibration.posterior_table(
-        cases, method=method, options=ModelOptions(**to_container(c.options)),
-        prior=StemPrior(**to_container(c.prior)), model=pcfg.model,
+        cases, method=method, options=ModelOptions(**to_plain(c.options)),
+        prior=StemPrior(**to_plain(c.prior)), model=pcfg.model,
     )  # fmt: skip
     cache.mkdir(parents=True, exist_ok=True)
     table.to_parquet(out)
@@ -76,13 +75,12 @@ def run(cfg: Any) -> dict[str, Any]:
     """Hydra task of ``pepperjax calibration``."""
     import yaml
 
+    from pepperjax.config import to_plain
     from pepperjax.posterior import Emcee, Laplace, calibration
-
-    from ._common import to_container
 
     c = cfg.calibration
     cache = Path(str(c.cache_dir)).expanduser()
-    lap = Laplace(**to_container(c.laplace))
+    lap = Laplace(**to_plain(c.laplace))
     tables = {}
     for split in ("train", "test"):
         parts = [_table(p, n, cfg, c, lap, cache) for n, p in _datasets(c[split], cache)]
@@ -104,7 +102,7 @@ def run(cfg: Any) -> dict[str, Any]:
     if int(c.n_emcee) > 0:  # emcee on a spread of held-out fruits, under the Laplace-fitted terms
         sub = calibration.spread(tables["test"], int(c.n_emcee))
         cases = [x for n, p in _datasets(c.test, cache) for x in _cases_of(p, n, cfg, c, sub)]
-        em = calibration.posterior_table(cases, method=Emcee(**to_container(c.emcee)))
+        em = calibration.posterior_table(cases, method=Emcee(**to_plain(c.emcee)))
         em.to_parquet(here / "emcee_cases.parquet")
         ev = calibration.evaluate(em, {m: t["scale_model"] for m, t in res.terms.items()})
         tab = calibration.coverage_table(ev).assign(posterior="emcee")
@@ -132,15 +130,15 @@ def run(cfg: Any) -> dict[str, Any]:
 
 def _cases_of(path: Path, name: str, cfg: Any, c: Any, sub: pd.DataFrame) -> list:
     from pepperjax import io
+    from pepperjax.config import pipeline_config, to_plain
     from pepperjax.posterior import calibration
-
-    from ._common import pipeline_config
 
     ids = sorted(set(sub.loc[sub["dataset"] == name, "id"]))
     if not ids:
         return []
     ds = io.open_dataset(path)
-    cases = calibration.collect_cases((ds.get(i) for i in ids), pipeline_config(cfg), dataset=name,
+    pcfg = pipeline_config(to_plain(cfg))
+    cases = calibration.collect_cases((ds.get(i) for i in ids), pcfg, dataset=name,
                                       methods=tuple(c.cpd_methods))  # fmt: skip
     keep = set(zip(sub["id"], sub["cpd_method"], strict=True))
     return [x for x in cases if (x.id, x.estimate.method) in keep]

@@ -20,7 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from . import _usage as ux
+from pepperjax.config import usage as ux
+
 from . import (
     acquire,
     budget,
@@ -45,18 +46,38 @@ class Command:
     config_name: str | None  # primary config in the config tree; None: not a Hydra app
     help: str
     word_group: str | None = None  # config group the WORD selects, e.g. "scenario"
+    example: str | None = None  # the example of --help (None: the command and its first word)
 
 
 COMMANDS: dict[str, Command] = {
-    "estimate": Command(estimate.run, "estimate", "pose + cutting point per measurement"),
-    "tables": Command(tables.run, "tables", "angle test: Tables 3-2/3-3 and figures"),
-    "greenhouse": Command(greenhouse.run, "greenhouse", "greenhouse scores"),
-    "sweep": Command(estimate.run, "sweep", "Hydra multirun over parameters (-m)"),
-    "report": Command(report.main, None, "one table over all runs of a sweep"),
-    "simulate": Command(
-        simulate.run, "simulate", "write a simulated dataset", word_group="scenario"
+    "estimate": Command(
+        estimate.run, "estimate", "pose + cutting point per measurement",
+        example="pepperjax estimate dataset.path=DIR cpd.method=both model.grid=50",
     ),
-    "posterior": Command(posterior.run, "posterior_app", "posterior of one measurement"),
+    "tables": Command(
+        tables.run, "tables", "angle test: Tables 3-2/3-3 and figures",
+        example="pepperjax tables dataset.path=DIR",
+    ),
+    "greenhouse": Command(
+        greenhouse.run, "greenhouse", "greenhouse scores",
+        example="pepperjax greenhouse dataset=greenhouse",
+    ),
+    "sweep": Command(
+        estimate.run, "sweep", "Hydra multirun over parameters (-m)",
+        example="pepperjax sweep dataset.path=DIR cpd.method=rigid,affine cloud.dbscan.eps=8,12",
+    ),
+    "report": Command(
+        report.main, None, "one table over all runs of a sweep",
+        example="pepperjax report multirun/2026-01-01_12-00-00 --metric mean_total_mm",
+    ),
+    "simulate": Command(
+        simulate.run, "simulate", "write a simulated dataset", word_group="scenario",
+        example="pepperjax simulate angle_test out_dir=data/angle_test seed=1",
+    ),
+    "posterior": Command(
+        posterior.run, "posterior_app", "posterior of one measurement",
+        example="pepperjax posterior dataset.path=DIR posterior=laplace",
+    ),
     "calibration": Command(calibration.run, "calibration", "coverage study of the stem posterior"),
     "piezo": Command(
         piezo.run, "piezo", "piezo sweep | stability | detect", word_group="piezo_task"
@@ -94,7 +115,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Returns the exit status: 0, 2 for a usage error (bad command, word, override, path or
     value), 1 for a failure (bad data, a failed run); each error is one line on stderr (and in
-    the run's log), tracebacks only with ``--debug`` (see :mod:`pepperjax_apps._usage`).
+    the run's log), tracebacks only with ``--debug`` (see :mod:`pepperjax.config.usage`).
     """
     args, debug = ux.pop_debug(list(sys.argv[1:] if argv is None else argv))
     if not args or args[0] in {"-h", "--help", "help"}:
@@ -107,7 +128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     cmd = COMMANDS[name]
     prog = f"pepperjax {name}"
     if cmd.config_name is not None and any(a in {"-h", "--help"} for a in rest):
-        print(ux.help_text(name, cmd, config_dir()))
+        print(ux.help_text(name, cmd, config_dir(), cmd.example))
         return 0
     try:
         if cmd.config_name is None:
@@ -159,7 +180,7 @@ def _run_hydra(
     multirun = any(o in {"-m", "--multirun"} for o in overrides)
     if multirun:  # failed runs are collected in this process, whatever the launcher
         overrides.append("+hydra.callbacks.pepperjax_failures._target_="
-                         "pepperjax_apps._usage.SweepFailures")
+                         "pepperjax.config.usage.SweepFailures")
     saved, saved_env = sys.argv, os.environ.get("HYDRA_FULL_ERROR")
     sys.argv = [prog, *overrides]
     os.environ["HYDRA_FULL_ERROR"] = "1"  # composition errors raise here, not print + exit(1)

@@ -12,15 +12,15 @@ from pathlib import Path
 from typing import Any
 
 from pepperjax import evaluation
-
-from ._common import run_estimates, to_container
+from pepperjax.config import run_estimates, to_plain
 
 __all__ = ["run"]
 
 
 def run(cfg: Any) -> dict[str, Any]:
     """Hydra task of ``pepperjax estimate`` / ``pepperjax sweep``."""
-    rows = run_estimates(cfg).rows
+    plain = to_plain(cfg)
+    rows = run_estimates(plain).rows
     here = Path.cwd()
     evaluation.write_results(rows, here / "results.parquet")
     metrics = evaluation.summarize(rows, tuple(int(v) for v in cfg.evaluation.limits_mm))
@@ -33,7 +33,7 @@ def run(cfg: Any) -> dict[str, Any]:
         pass
     (here / "metrics.json").write_text(
         json.dumps(
-            {**overrides, "config": to_container(cfg), "metrics": metrics}, indent=2, default=str
+            {**overrides, "config": plain, "metrics": metrics}, indent=2, default=str
         )
     )
     for method, s in metrics.items():

@@ -14,8 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from pepperjax import evaluation as ev
-
-from ._common import run_estimates
+from pepperjax.config import run_estimates, to_plain
 
 __all__ = ["run"]
 
@@ -23,7 +22,7 @@ __all__ = ["run"]
 def run(cfg: Any) -> dict[str, Any]:
     """Hydra task of ``pepperjax greenhouse``."""
     t0 = time.perf_counter()
-    res = run_estimates(cfg, keep_measurements=True)
+    res = run_estimates(to_plain(cfg), keep_measurements=True)
     rows, out = res.rows, Path.cwd()
     if len(rows):
         rows["err_image_mm"] = ev.image_errors(rows, res.measurements)

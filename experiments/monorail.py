@@ -17,9 +17,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pepperjax.config import to_plain
 from pepperjax.monorail import cycle, report
-
-from ._common import to_container
 
 __all__ = ["CycleConf", "DesignConf", "MonorailConf", "register", "run"]
 
@@ -72,7 +71,7 @@ register()
 
 def design_of(cfg: Any) -> report.Design:
     """The library's design from the ``design`` section (degrees -> radians here, once)."""
-    values = dict(to_container(cfg.design))
+    values = dict(to_plain(cfg.design))
     values["max_bend_rad"] = math.radians(float(values.pop("max_bend_deg")))
     return report.Design.from_mapping(values)
 

@@ -33,6 +33,7 @@ import pandas as pd
 
 from pepperjax import ConfigError, DataError
 from pepperjax import touch as T
+from pepperjax.config import piezo_spec, to_plain
 from pepperjax.sim import piezo as sp
 from pepperjax.touch import figures as F
 from pepperjax.touch.study import (
@@ -42,43 +43,23 @@ from pepperjax.touch.study import (
     thresholds_summary,
 )
 
-from ._common import to_container
-
 log = logging.getLogger("pepperjax.piezo")
 
 __all__ = ["run"]
 
 
-
 # ----------------------------------------------------------------------------- config helpers
-def _spec(cfg: Any) -> sp.PiezoSpec:
-    over = to_container(cfg.get("sensor")) or {}
-    fields = set(sp.PiezoSpec.__dataclass_fields__) - {"modes", "samples_per_packet", "adc_bits"}
-    kw = {}
-    for k, v in over.items():
-        if k not in fields:
-            raise ConfigError(f"sensor.{k}", v, f"unknown; one of {sorted(fields)}")
-        if isinstance(v, list):
-            v = tuple(float(x) for x in v)
-        elif isinstance(v, bool) or not isinstance(v, int | float):
-            raise ConfigError(f"sensor.{k}", v, "expected a number")
-        kw[k] = float(v) if not isinstance(v, tuple) else v
-    return sp.PiezoSpec(**kw)
-
-
 def _detector_kw(cfg: Any, period_s: float) -> dict:
     return {
         "n_calib": cfg.detector.n_calib,
         "n_debounce": cfg.detector.n_debounce,
         "release": cfg.detector.release,
-        "recal_period": max(
-            1, round(cfg.detector.recal_period_s / period_s)
-        ),
+        "recal_period": max(1, round(cfg.detector.recal_period_s / period_s)),
     }
 
 
 # ----------------------------------------------------------------------------- inputs
-def load_packets(cfg: Any, timeline_fn) -> tuple[T.Packets, dict]:
+def _load_packets(cfg: Any, timeline_fn) -> tuple[T.Packets, dict]:
     """Packets from the twin (``timeline_fn(key) -> Timeline``) or from ``log_path``."""
     source = cfg.source
     if source == "mcap":
@@ -93,7 +74,7 @@ def load_packets(cfg: Any, timeline_fn) -> tuple[T.Packets, dict]:
         raise ConfigError("source", source, "one of 'sim', 'mcap'")
     key = jax.random.key(cfg.seed)
     k_tl, k_sim = jax.random.split(key)
-    spec = _spec(cfg)
+    spec = piezo_spec(to_plain(cfg.get("sensor")))
     tl = timeline_fn(k_tl, spec)
     level = cfg.level
     if level == "energies":
@@ -127,7 +108,7 @@ def _sweep(cfg: Any) -> dict:
         raise ConfigError("piezo_task.n_repeats", reps, "need >= 2 repeats to judge stability")
     grid = np.arange(f0, f1 + 0.5 * step, step)
     period = cfg.piezo_task.period_s
-    pk, meta = load_packets(
+    pk, meta = _load_packets(
         cfg, lambda k, spec: sp.sweep_timeline(grid, n_repeats=reps, period_s=period)
     )
     e = energies_of(pk, meta)
@@ -186,7 +167,7 @@ def _stability(cfg: Any) -> dict:
     source = cfg.source
     if source == "sim":
         # every run is a fresh switch-on of the sensor: its own gain, drift and noise
-        spec = _spec(cfg)
+        spec = piezo_spec(to_plain(cfg.get("sensor")))
         key = jax.random.key(cfg.seed)
         tl = timeline(key, spec)
         runs = []
@@ -206,7 +187,7 @@ def _stability(cfg: Any) -> dict:
         first = [runs[i * n_runs][0] for i in range(len(cands))]
         meta = {"source": "sim", "level": lvl}
     else:
-        pk, meta = load_packets(cfg, None)
+        pk, meta = _load_packets(cfg, None)
         e = energies_of(pk, meta)
         drive = pk.drive_frequency_hz
         run_id = pk.truth.trial if pk.truth is not None else np.zeros(len(pk), np.int32)
@@ -264,7 +245,7 @@ def _detect(cfg: Any) -> dict:
         return sp.concat(*parts)
 
     t0 = time.perf_counter()
-    pk, meta = load_packets(cfg, timeline)
+    pk, meta = _load_packets(cfg, timeline)
     e = energies_of(pk, meta)
     if pk.truth is None:
         raise DataError("detect needs a log with the /piezo/truth topic (kind, trial, recalibrate)")
@@ -323,7 +304,7 @@ def run(cfg: Any) -> dict[str, Any]:
     name = cfg.piezo_task.name
     if name not in TASKS:
         raise ConfigError("piezo_task.name", name, f"one of {sorted(TASKS)}")
-    _spec(cfg)  # validate the sensor overrides before any work
+    piezo_spec(to_plain(cfg.get("sensor")))  # validate the sensor overrides before any work
     _detector_kw(cfg, 0.013)
     out = TASKS[name](cfg)
     Path("summary.json").write_text(json.dumps(out, indent=2, default=float))

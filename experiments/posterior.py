@@ -26,22 +26,22 @@ __all__ = ["run"]
 def run(cfg: Any) -> dict[str, Any]:
     """Hydra task of ``pepperjax posterior``."""
     from pepperjax import pipeline
+    from pepperjax.config import open_measurements, pipeline_config, to_plain
     from pepperjax.posterior import Laplace, PosteriorSettings, figures, needs_touch_check
     from pepperjax.posterior._decision import platform_of, posterior_of
 
-    from ._common import open_measurements, pipeline_config, to_container
-
-    ds, ids = open_measurements(cfg.dataset, log=log.info)
+    plain = to_plain(cfg)
+    ds, ids = open_measurements(plain["dataset"], log=log.info, rig=plain.get("rig"))
     mid = cfg.get("measurement")
     mid = ids[0] if mid in (None, "") else str(mid)
     m = ds.get(mid)
     method = str(cfg.get("cpd_method") or "affine")
-    pcfg = pipeline_config(cfg, method=method)
+    pcfg = pipeline_config(plain, method=method)
     est = pipeline.estimate(m, pcfg)
     if not est.fitted:
         print(f"{mid}: no cutting point ({est.status}: {est.reason})")
         return {"id": mid, "status": str(est.status)}
-    settings = PosteriorSettings.from_config(to_container(cfg.posterior))
+    settings = PosteriorSettings.from_config(plain["posterior"])
     if settings.method is None:
         settings = dataclasses.replace(settings, method=Laplace())
     post = posterior_of(est, settings, platform=platform_of(m), model=pcfg.model)

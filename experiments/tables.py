@@ -18,10 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from pepperjax import evaluation as ev
-from pepperjax.evaluation._truth import resolve_rules, with_rules
+from pepperjax.config import pipeline_config, run_estimates, to_plain
 from pepperjax.sim import profiles
-
-from ._common import pipeline_config, run_estimates, to_container
 
 log = logging.getLogger("pepperjax.tables")
 
@@ -31,11 +29,13 @@ __all__ = ["run"]
 def run(cfg: Any) -> dict[str, Any]:
     """Hydra task of ``pepperjax tables``."""
     t0 = time.perf_counter()
-    res = run_estimates(cfg)
+    plain = to_plain(cfg)
+    res = run_estimates(plain)
+    pcfg = pipeline_config(plain)
     # truth and cutting-point rules: configured, else the rig profile's (ideal: exact + axis)
-    rig = profiles.from_config(to_container(cfg.get("rig")))
-    truth, stem = resolve_rules(cfg.evaluation.get("truth"), cfg.stem.definition, rig)
-    rows = with_rules(res.rows, res.estimates, res.measurements, pipeline_config(cfg).model,
+    rig = profiles.from_config(plain.get("rig"))
+    truth, stem = ev.resolve_rules(cfg.evaluation.get("truth"), cfg.stem.definition, rig)
+    rows = ev.with_rules(res.rows, res.estimates, res.measurements, pcfg.model,
                       truth, stem)  # fmt: skip
     out = Path.cwd()
     ev.write_results(rows, out / "results.parquet", csv=False)
@@ -48,7 +48,6 @@ def run(cfg: Any) -> dict[str, Any]:
 
         figures.error_heatmaps(rows, out / "fig_3_12_heatmaps.png")
         figures.error_vs_inclination(rows, out / "fig_3_13_inclination.png")
-        pcfg = pipeline_config(cfg)
         figures.fit_views(res.estimates, pcfg.model, pcfg.grid, out, res.measurements)
     metrics = ev.summarize(rows, limits)
     wall = time.perf_counter() - t0

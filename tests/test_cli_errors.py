@@ -160,7 +160,7 @@ def test_help_of_every_command(name, capsys):
     assert "example: pepperjax" in text or "usage:" in text  # report: argparse's own help
     cmd = cli.COMMANDS[name]
     if cmd.word_group:
-        from pepperjax_apps._usage import choices
+        from pepperjax.config.usage import choices
 
         words = choices(cli.config_dir(), cmd.word_group)
         assert words and all(w in text for w in words)

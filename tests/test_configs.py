@@ -13,9 +13,8 @@ from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 
 from pepperjax import ConfigError
+from pepperjax.config import methods_of, pipeline_config, simulate_settings, to_plain
 from pepperjax.models import HalfEllipsoid, TruncatedCone
-from pepperjax_apps import simulate
-from pepperjax_apps._common import methods_of, pipeline_config, to_container
 from pepperjax_apps.cli import COMMANDS, config_dir
 
 ROOT = config_dir()
@@ -40,16 +39,18 @@ def _compose(name: str, overrides=()):
 def _build(name: str, cfg) -> list:
     """The library objects a composed config turns into (what its app would build)."""
     built = []
+    # what the apps hand to pepperjax.config (hydra's own node resolves only inside a run)
+    cfg = to_plain(OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"]))
     if "model" in cfg and "cloud" in cfg and "vision" in cfg:
         for method in methods_of(cfg) if "cpd" in cfg else [None]:
             built.append(pipeline_config(cfg, method))
     if name == "simulate":
-        built.append(simulate.settings(cfg))
+        built.append(simulate_settings(cfg))
     post = cfg.get("posterior")
     if post is not None:
         from pepperjax.posterior import PosteriorSettings
 
-        built.append(PosteriorSettings.from_config(to_container(post)))
+        built.append(PosteriorSettings.from_config(post))
     return built
 
 
@@ -90,8 +91,9 @@ def test_every_hydra_command_has_its_primary_config():
 
 
 def test_the_model_group_builds_both_models():
-    cone = pipeline_config(_compose("estimate", ["model=cone"])).model
-    ell = pipeline_config(_compose("estimate", ["model=half_ellipsoid", "model.radius=20"])).model
+    cone = pipeline_config(to_plain(_compose("estimate", ["model=cone"]))).model
+    ell = _compose("estimate", ["model=half_ellipsoid", "model.radius=20"])
+    ell = pipeline_config(to_plain(ell)).model
     assert isinstance(cone, TruncatedCone) and isinstance(ell, HalfEllipsoid)
     assert float(ell.radius) == 20.0
 
@@ -124,7 +126,7 @@ def test_schema_refuses_bad_overrides(override, needle):
 )
 def test_range_checks_name_the_key(override, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
-        pipeline_config(_compose("estimate", [override]))
+        pipeline_config(to_plain(_compose("estimate", [override])))
 
 
 def test_no_dead_keys():

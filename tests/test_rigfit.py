@@ -118,11 +118,11 @@ def test_code_offset_points_towards_the_sensor_and_rules_recompute_errors():
 def test_rig_config_selects_the_dataset_and_the_rules():
     from hydra import compose, initialize_config_dir
 
+    from pepperjax.config import register
+    from pepperjax.config import to_plain as to_container
     from pepperjax.evaluation._truth import resolve_rules
     from pepperjax.sim import profiles
-    from pepperjax_apps._common import to_container
     from pepperjax_apps.cli import config_dir
-    from pepperjax_apps.schema import register
 
     register()
 
@@ -142,3 +142,50 @@ def test_rig_config_selects_the_dataset_and_the_rules():
     assert r == ("exact", "axis")
     tweaked, _ = rules(["rig=thesis", "+rig.values.slice_sd_mm=3.5"])
     assert tweaked.slice_sd_mm == 3.5
+
+
+def test_replicas_draw_their_own_random_effects_and_signed_cells_read_the_sign():
+    t = _table(n_fruits=2, bias=(0.0, 0.0, 0.0))
+    rep = rigfit.replicate(t, 3)
+    assert len(rep) == 3 * len(t) and rep["draw"].nunique() == 3 * 2
+    rows = rigfit.apply_motion(rep, {"mount_shift_sd_mm": 5.0})
+    # the same fruit moves differently in each replica, along the link (y_P up at (0, 0))
+    front = rows[(rows["alpha_deg"] == 0) & (rows["beta_deg"] == 0) & (rows["fruit"] == 0)]
+    assert front["sy_mm"].std() > 1.0
+    np.testing.assert_allclose(np.abs(rows["sy_mm"]), rows["ey_mm"], atol=1e-6)
+    cells = rigfit.cell_table(rows, reading="signed")
+    absc = rigfit.cell_table(rows, reading="abs")
+    ey_s = cells[cells["axis"] == "ey"]
+    ey_a = absc[absc["axis"] == "ey"]
+    # |mean e| <= mean |e|; the signed spread is the larger one
+    assert (ey_s["mean"].to_numpy() <= ey_a["mean"].to_numpy() + 1e-9).all()
+    assert ey_s["std"].mean() > ey_a["std"].mean()
+    tot = cells[cells["axis"] == "total"]["mean"].to_numpy()
+    np.testing.assert_allclose(tot, absc[absc["axis"] == "total"]["mean"].to_numpy())
+    with pytest.raises(Exception, match="reading"):
+        rigfit.cell_table(rows, reading="square")
+
+
+@pytest.mark.parametrize("reading", ["abs", "signed"])
+def test_spread_fit_recovers_known_random_effect_stds(reading):
+    t = _table(n_fruits=3, bias=(0.0, 0.0, 0.0))
+    truth = {"servo_sd_deg": 2.0, "mount_shift_sd_mm": 6.0, "range_bias_fruit_sd_mm": 4.0,
+             "mount_tilt_sd_deg": 0.0}  # fmt: skip
+    # the "thesis" table: cell means and stds over many realisations drawn apart from the fit's
+    cells = rigfit.cell_table(rigfit.apply_motion(rigfit.replicate(t, 40), truth, seed=99),
+                              reading)  # fmt: skip
+    fixed = {"range_bias_mm": 0.0, "platform_rot_deg": (0.0, 0.0, 0.0),
+             "platform_offset_mm": (0.0, 0.0, 0.0), "servo_bias_deg": (0.0, 0.0),
+             "mount_shift_mm": 0.0, "mount_tilt_sd_deg": 0.0}  # fmt: skip
+    start = {"servo_sd_deg": 0.5, "mount_shift_sd_mm": 2.0, "range_bias_fruit_sd_mm": 2.0}
+    res = rigfit.fit(t, cells, keep=lambda m, b, a: True, code=False, model_sd=0.3, init=start,
+                     fixed=fixed, spread=True, reading=reading, n_rep=12, seed=3)  # fmt: skip
+    v = res.profile_values()
+    assert res.spread and res.reading == reading
+    assert v["servo_sd_deg"] == pytest.approx(2.0, rel=0.25)
+    assert v["mount_shift_sd_mm"] == pytest.approx(6.0, rel=0.25)
+    assert v["range_bias_fruit_sd_mm"] == pytest.approx(4.0, rel=0.35)
+    # the means alone (no spread targets) leave the stds where they start
+    means_only = rigfit.fit(t, cells, keep=lambda m, b, a: True, code=False, model_sd=0.3,
+                            init=start, fixed={**fixed, **start}, n_rep=1)  # fmt: skip
+    assert means_only.values["servo_sd_deg"] == pytest.approx(0.5)

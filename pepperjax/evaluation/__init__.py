@@ -39,6 +39,7 @@ from ._report import (
 )
 from ._rows import DatasetRun, estimate_dataset, estimate_rows, summarize
 from ._schema import COLUMNS, Column, describe, schema_markdown, undescribed, write_results
+from ._truth import apply_rules, resolve_rules, with_rules
 
 __all__ = [
     "AXES",
@@ -50,6 +51,7 @@ __all__ = [
     "THESIS_UP_TO_30_PCT",
     "Column",
     "DatasetRun",
+    "apply_rules",
     "axis_errors",
     "collect_sweep",
     "compare_table_3_2",
@@ -67,6 +69,7 @@ __all__ = [
     "per_measurement_frequency",
     "per_position_counts",
     "platform_point",
+    "resolve_rules",
     "schema_markdown",
     "score_distance",
     "score_rows",
@@ -77,6 +80,7 @@ __all__ = [
     "thesis_table",
     "to_markdown",
     "undescribed",
+    "with_rules",
     "write_angle_test_tables",
     "write_results",
 ]

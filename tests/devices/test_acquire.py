@@ -108,7 +108,7 @@ def test_kill_9_leaves_a_dataset_whose_complete_files_estimate(tmp_path):
 
 
 def test_app_settings_name_the_bad_key(tmp_path):
-    from pepperjax_apps.acquire import settings
+    from pepperjax.config import acquire_settings as settings
 
     cfl = {"R": [[0, -1, 0], [0, 0, -1], [1, 0, 0]], "t": [0, 65, 5]}
     base = {"out_dir": str(tmp_path), "devices": {"kind": "twin"}, "n_targets": 2,

@@ -34,7 +34,7 @@ def test_tiny_angle_test_through_the_cli(tmp_path):
 
 
 def test_mistyped_values_name_the_key(tmp_path, capsys):
-    from pepperjax_apps.simulate import run
+    from pepperjax.config import simulate_settings
 
     base = {"out_dir": str(tmp_path), "seed": 0, "n_fruits": 1, "angles_deg": [0],
             "scenario": {"name": "angle_test", "camera_scale": 0.125}}  # fmt: skip
@@ -46,10 +46,10 @@ def test_mistyped_values_name_the_key(tmp_path, capsys):
     ]:
         cfg = OmegaConf.create({**base, key: value})
         with pytest.raises(ConfigError, match=re.escape(match)):
-            run(cfg)
+            simulate_settings(OmegaConf.to_container(cfg))
     cfg = OmegaConf.create({**base, "scenario": {"name": "angle_test", "lidar": "SICK"}})
     with pytest.raises(ConfigError, match=r"scenario\.lidar"):
-        run(cfg)
+        simulate_settings(OmegaConf.to_container(cfg))
     code = main(["simulate", "angle_test", f"out_dir={tmp_path}", "seed=abc",
                  f"hydra.run.dir={tmp_path / 'h'}"])  # fmt: skip
     err = capsys.readouterr().err

@@ -65,13 +65,12 @@ def test_sweep_and_stability(tmp_path):
 
 
 def test_mistyped_value_names_the_key(tmp_path, capsys):
-    from omegaconf import OmegaConf
 
-    from pepperjax_apps.piezo import run
+    from pepperjax.config import piezo_spec
 
-    cfg = OmegaConf.create({"piezo_task": {"name": "sweep"}, "sensor": {"noise_binz": 1}})
+    sensor = {"noise_binz": 1}
     with pytest.raises(ConfigError, match=r"sensor\.noise_binz"):
-        run(cfg)
+        piezo_spec(sensor)
     # a mistyped value through the CLI: refused by the typed schema, exit status 2 (usage)
     assert main(["piezo", "detect", f"hydra.run.dir={tmp_path}", "piezo_task.n_stems=many"]) == 2
     err = capsys.readouterr().err

@@ -1,0 +1,195 @@
+"""Composed configs (plain mappings) -> library objects: the one conversion point of the apps.
+
+The apps hand over ``OmegaConf.to_container(cfg, resolve=True)``, a plain nested ``dict``; a
+``DictConfig`` works too (it is a mapping), but nothing here depends on it. Types and known keys
+were checked by Hydra against :mod:`pepperjax.config.schema` when the config was composed; ranges
+are checked here, each with a :class:`pepperjax.ConfigError` naming the key. ``_target_`` nodes
+(the fruit model, the posterior method) are built by ``hydra.utils.instantiate``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from .._errors import ConfigError, InputError
+from ..pipeline import CloudParams, CPDParams, PipelineConfig
+from ._checks import integer, number
+
+__all__ = [
+    "dataset_path",
+    "fruit_model",
+    "instantiate",
+    "methods_of",
+    "pipeline_config",
+    "to_plain",
+    "vision_params",
+]
+
+_MISSING = object()
+
+
+def to_plain(cfg: Any) -> Any:
+    """A plain ``dict``/``list`` copy of an OmegaConf config, interpolations resolved (what the
+    functions here expect); anything else is returned as it is."""
+    from omegaconf import OmegaConf
+
+    if OmegaConf.is_config(cfg):
+        return OmegaConf.to_container(cfg, resolve=True)
+    return cfg
+
+
+def _get(section: Mapping[str, Any] | None, key: str, where: str, default: Any = _MISSING) -> Any:
+    """``section[key]``; a missing key without a default is a ConfigError naming ``where.key``."""
+    if section is not None and key in section:
+        return section[key]
+    if default is _MISSING:
+        raise ConfigError(f"{where}.{key}".lstrip("."), None, "missing")
+    return default
+
+
+def _num(section: str, key: str, value: Any, kind: type, lo: float | None = None) -> Any:
+    name = f"{section}.{key}".lstrip(".")
+    lo_ = -math.inf if lo is None else lo
+    return integer(name, value, lo_) if kind is int else number(name, value, lo_)
+
+
+def instantiate(node: Mapping[str, Any], where: str, **kwargs: Any) -> Any:
+    """The object a ``_target_`` node describes (``hydra.utils.instantiate``), errors named as
+    the config key ``where``."""
+    from hydra.errors import InstantiationException
+    from hydra.utils import instantiate as _instantiate
+
+    if "_target_" not in node:
+        raise ConfigError(f"{where}._target_", None, "missing")
+    try:
+        return _instantiate(dict(node), **kwargs)
+    except InstantiationException as exc:
+        raise ConfigError(where, node["_target_"], str(exc).splitlines()[0]) from None
+
+
+def methods_of(cfg: Mapping[str, Any]) -> list[str]:
+    """``cpd.method`` as a list: ``both`` -> ``["affine", "rigid"]``."""
+    m = str(_get(_get(cfg, "cpd", ""), "method", "cpd"))
+    if m == "both":
+        return ["affine", "rigid"]
+    if m not in ("rigid", "affine"):
+        raise ConfigError("cpd.method", m, "expected rigid, affine or both")
+    return [m]
+
+
+def vision_params(section: Mapping[str, Any] | None) -> Any:
+    """``pepperjax.vision.VisionParams`` from the ``vision`` config group."""
+    from .. import vision
+
+    values = dict(section or {})
+    known = set(getattr(vision.VisionParams, "__dataclass_fields__", {}))
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ConfigError(
+            f"vision.{unknown[0]}", values[unknown[0]], f"unknown key; known: {sorted(known)}"
+        )
+    try:
+        return vision.VisionParams(**values)
+    except InputError as exc:  # the library's check, named as the config key
+        raise ConfigError(f"vision.{exc.field}", exc.value, exc.why) from None
+
+
+_PIPELINE_KEYS = ("grid", "delta")  # model.grid, model.delta: pipeline settings beside the shape
+
+
+def fruit_model(section: Mapping[str, Any] | None) -> Any:
+    """The fruit model of the ``model`` group (its ``_target_``: ``TruncatedCone``,
+    ``HalfEllipsoid``, ...), every dimension checked to be > 0 mm."""
+    values = {k: v for k, v in (section or {}).items() if k not in _PIPELINE_KEYS}
+    if "_target_" not in values:
+        raise ConfigError("model._target_", None, "missing: choose model=cone|half_ellipsoid")
+    for key, v in values.items():
+        if not key.startswith("_") and not isinstance(v, (Mapping, list, tuple)):
+            _num("model", key, v, float, 1e-3)
+    return instantiate(values, "model")
+
+
+def pipeline_config(cfg: Mapping[str, Any], method: str | None = None) -> PipelineConfig:
+    """A :class:`~pepperjax.pipeline.PipelineConfig` from a composed estimate-like config (the
+    sections ``vision``, ``cloud``, ``model``, ``cpd``, and ``seed``); ``method`` overrides
+    ``cpd.method`` (which may be ``both``)."""
+    c, m, p = (_get(cfg, k, "") for k in ("cloud", "model", "cpd"))
+    db = _get(c, "dbscan", "cloud")
+    cloud = CloudParams(
+        depth_mm=tuple(float(v) for v in _get(c, "depth_mm", "cloud")),
+        lateral_mm=tuple(float(v) for v in _get(c, "lateral_mm", "cloud")),
+        segment_mode=str(_get(c, "segment_mode", "cloud")),
+        eps_mm=_num("cloud.dbscan", "eps", _get(db, "eps", "cloud.dbscan"), float, 1e-9),
+        min_pts=_num("cloud.dbscan", "min_pts", _get(db, "min_pts", "cloud.dbscan"), int, 1),
+        min_points=_num("cloud", "min_points", _get(c, "min_points", "cloud"), int, 3),
+        split_ratio=_num("cloud", "split_ratio", _get(c, "split_ratio", "cloud"), float, 0.0),
+        merged_width_mm=_num(
+            "cloud", "merged_width_mm", _get(c, "merged_width_mm", "cloud"), float, 1.0
+        ),
+        interpolation=str(_get(c, "interpolation", "cloud")),
+        equalize=str(_get(c, "equalize", "cloud")),
+    )
+    if cloud.segment_mode not in ("mask", "bbox"):
+        raise ConfigError("cloud.segment_mode", cloud.segment_mode, "expected mask or bbox")
+    if cloud.equalize not in ("mask", "delete"):
+        raise ConfigError("cloud.equalize", cloud.equalize, "expected mask or delete")
+    model = fruit_model(m)
+    methods = methods_of(cfg)
+    cpd = CPDParams(
+        method=method or methods[0],
+        w=_num("cpd", "w", _get(p, "w", "cpd"), float, 0.0),
+        max_iter=_num("cpd", "max_iter", _get(p, "max_iter", "cpd"), int, 1),
+        tol=_num("cpd", "tol", _get(p, "tol", "cpd"), float, 0.0),
+    )
+    if not cpd.w < 1.0:
+        raise ConfigError("cpd.w", cpd.w, "must be in [0, 1)")
+    return PipelineConfig(
+        vision=vision_params(_get(cfg, "vision", "", None)),
+        cloud=cloud,
+        cpd=cpd,
+        model=model,
+        grid=_num("model", "grid", _get(m, "grid", "model"), int, 4),
+        delta_mm=_num("model", "delta", _get(m, "delta", "model"), float),
+        seed=_num("", "seed", _get(cfg, "seed", "", 0), int),
+    )
+
+
+def _launch_dir() -> Path:
+    """The folder the command was started in (Hydra may have changed into its run folder)."""
+    try:
+        from hydra.utils import get_original_cwd
+
+        return Path(get_original_cwd())
+    except (ImportError, ValueError):  # not inside a Hydra run
+        return Path.cwd()
+
+
+def dataset_path(
+    section: Mapping[str, Any], *, log: Any = print, rig: Mapping[str, Any] | None = None
+) -> Path:
+    """The dataset folder of a ``dataset`` section: its ``path`` (relative to the folder the
+    command was launched in), or the built-in simulated set ``name`` (generated once, cached in
+    ``cache_dir``) of the rig profile ``rig`` (a ``rig`` section; None: the ideal rig)."""
+    from ..sim import profiles
+    from ..sim.builtin import builtin_dataset
+
+    if section.get("path"):
+        path = Path(str(section["path"])).expanduser()
+        if not path.is_absolute():
+            path = _launch_dir() / path
+        if not path.exists():
+            raise ConfigError("dataset.path", str(path), "no such folder")
+        return path
+    angles = section.get("angles_deg")
+    return builtin_dataset(
+        str(_get(section, "name", "dataset")),
+        seed=_num("dataset", "seed", _get(section, "seed", "dataset"), int),
+        n_fruits=_num("dataset", "n_fruits", _get(section, "n_fruits", "dataset"), int, 1),
+        angles_deg=None if angles is None else [float(a) for a in angles],
+        cache_dir=str(_get(section, "cache_dir", "dataset")),
+        log=log,
+        **profiles.dataset_options(profiles.from_config(None if rig is None else dict(rig))),
+    )
