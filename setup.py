@@ -13,7 +13,6 @@ setup(
     packages=[
         *find_namespace_packages(include=["pepperjax", "pepperjax.*"], exclude=_SKIP),
         "pepperjax_apps",
-        "pepperjax_apps._baseline_cpd",
         "pepperjax_apps.configs",
         *(
             f"pepperjax_apps.configs.{p}"
@@ -22,7 +21,6 @@ setup(
     ],
     package_dir={
         "pepperjax_apps": "experiments",
-        "pepperjax_apps._baseline_cpd": "experiments/_baseline_cpd",
         "pepperjax_apps.configs": "configs",
     },
 )

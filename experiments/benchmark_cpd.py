@@ -10,7 +10,7 @@ interleaved so that a change of the machine's load hits every entry alike:
   pipeline runs it) exact (``ours``) and with the truncated E-step (``ours-trunc``), and the
   coarse-to-fine option (``c2f``: 15 iterations on every 2nd point, then 15 on all; approximate,
   its difference from exact EM is the ``|dR|base`` column);
-* ``baseline``: the frozen copy of the CPD code in ``experiments/_baseline_cpd`` (the previous
+* ``baseline``: the frozen copy of the CPD code in ``pepperjax.cpd._baseline`` (the previous
   release, same inputs, same options);
 * ``floor``: the arithmetic limit, ``30 M N`` pairs x ``FLOPS_PER_PAIR`` at the FLOP rate of a
   large float32 matmul timed in the same process (``2 n^3 / t``);
@@ -187,7 +187,7 @@ def _time(fn):
 def run_case(method: str, n: int, repeats: int, w: float, peers: bool) -> dict:
     """All entries of one (method, grid) in this process, in interleaved rounds."""
     import pepperjax.cpd as ours
-    import pepperjax_apps._baseline_cpd as baseline
+    import pepperjax.cpd._baseline as baseline
 
     X, Y, mask, R, _s, t = problem(n)
     npts = int(mask.sum())

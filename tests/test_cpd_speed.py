@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-import pepperjax_apps._baseline_cpd as baseline
+import pepperjax.cpd._baseline as baseline
 from pepperjax import InputError
 from pepperjax.cpd import register
 from pepperjax.cpd._multires import register_coarse_to_fine

@@ -12,8 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from pepperjax._errors import InputError
-
+from ..._errors import InputError
 from ._estep import auto_block_size, estep_dense
 from ._methods import METHODS, MStep, Transform, moments
 from ._result import CPDResult, Status

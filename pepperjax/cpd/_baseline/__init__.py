@@ -1,6 +1,7 @@
 """FROZEN copy of ``pepperjax.cpd`` as of 2026-12-15 (commit a8be01b): the in-run baseline.
 
-The benchmarks time the current ``pepperjax.cpd`` against this copy in the same run, and the
+Not used by the pipeline; nothing in ``pepperjax.cpd`` imports it. The benchmarks time the
+current ``pepperjax.cpd`` against this copy in the same run, and the
 tests check that the current code gives the same fits within float32 tolerance. Never edit it
 (apart from imports); replace it as a whole when a new baseline is wanted.
 
