@@ -91,14 +91,37 @@ class CloudParams:
     equalize: str = "mask"
 
 
+def _default_strategies() -> tuple[cpd.MStep, ...]:
+    return (cpd.Affine(), cpd.Rigid())
+
+
 @dataclass(frozen=True)
 class CPDParams:
-    """Registration settings: ``method`` in {"rigid", "affine"}, outlier weight ``w``, stopping."""
+    """Registration settings: ``method`` (a name), outlier weight ``w``, stopping.
+
+    ``strategies`` are the M-steps (:class:`pepperjax.cpd.MStep`) the method names refer to, each
+    by its ``name``: by default affine and rigid with scale (eq. 3-3), as the thesis compared;
+    add an ``MStep`` subclass here to run another registration through the pipeline.
+    """
 
     method: str = "affine"
     w: float = 0.1
     max_iter: int = 30
     tol: float = 1e-5
+    strategies: tuple[cpd.MStep, ...] = field(default_factory=_default_strategies)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The method names ``strategies`` provide."""
+        return tuple(s.name for s in self.strategies)
+
+    def strategy(self, name: str | None = None) -> cpd.MStep:
+        """The M-step of method ``name`` (default: ``method``)."""
+        name = self.method if name is None else name
+        for s in self.strategies:
+            if s.name == name:
+                return s
+        raise InputError("cpd.method", name, f"expected one of {list(self.names)}")
 
 
 @dataclass(frozen=True)
@@ -120,8 +143,9 @@ class PipelineConfig:
     def __post_init__(self):
         if int(self.grid) < 4:
             raise InputError("grid", self.grid, "the surface lattice needs n >= 4")
-        if self.cpd.method not in ("rigid", "affine"):
-            raise InputError("cpd.method", self.cpd.method, "expected 'rigid' or 'affine'")
+        if self.cpd.method not in self.cpd.names:
+            names = list(self.cpd.names)
+            raise InputError("cpd.method", self.cpd.method, f"expected one of {names}")
         if self.cloud.eps_mm <= 0:
             raise InputError("cloud.dbscan.eps", self.cloud.eps_mm, "must be > 0 mm")
         if self.cloud.min_pts < 1:
@@ -332,8 +356,8 @@ def estimate(measurement: Any, cfg: PipelineConfig, method: str | None = None) -
     measurement : pepperjax.io.Measurement
         LIDAR slices, registration image, camera, extrinsics.
     cfg : PipelineConfig
-    method : {"rigid", "affine"}, optional
-        Overrides ``cfg.cpd.method``.
+    method : str, optional
+        A name of ``cfg.cpd.strategies`` ("rigid", "affine"); overrides ``cfg.cpd.method``.
 
     Returns
     -------
@@ -355,7 +379,7 @@ def _register_one(prep: _Prepared, cfg: PipelineConfig) -> PoseEstimate:
         result = cpd.register(
             jnp.asarray(X),
             jnp.asarray(Y),
-            method=est.method,
+            method=cfg.cpd.strategy(est.method),
             w=cfg.cpd.w,
             max_iter=cfg.cpd.max_iter,
             tol=cfg.cpd.tol,
@@ -393,8 +417,8 @@ def estimate_batch(
     if int(batch_size) < 1:
         raise InputError("batch_size", batch_size, "must be >= 1")
     for mth in methods:
-        if mth not in ("rigid", "affine"):
-            raise InputError("methods", mth, "expected 'rigid' or 'affine'")
+        if mth not in cfg.cpd.names:
+            raise InputError("methods", mth, f"expected one of {list(cfg.cpd.names)}")
     out: list[PoseEstimate] = []
     pending: dict[str, list[tuple[int, _Prepared]]] = {m: [] for m in methods}
     Y, y_mask = _model_grid(cfg)
@@ -413,7 +437,7 @@ def estimate_batch(
             jnp.broadcast_to(Y, (len(padded), *Y.shape)),
             xm,
             jnp.broadcast_to(y_mask, (len(padded), *y_mask.shape)),
-            method=mth,
+            method=cfg.cpd.strategy(mth),
             w=cfg.cpd.w,
             max_iter=cfg.cpd.max_iter,
             tol=cfg.cpd.tol,

@@ -155,3 +155,44 @@ def test_half_ellipsoid_runs_through_estimate(tiny_angle_test, tmp_path):
     assert code in (0, None)
     rows = pd.read_parquet(Path(out) / "results.parquet")
     assert rows["status"].tolist() == ["ok"] and rows["total_mm"].iloc[0] < 30
+
+
+def test_cpd_strategies_are_target_nodes():
+    from pepperjax.cpd import Affine, Rigid
+
+    pcfg = pipeline_config(to_plain(_compose("estimate", ["cpd.method=all"])))
+    assert methods_of(to_plain(_compose("estimate", ["cpd.method=all"]))) == ["affine", "rigid"]
+    assert isinstance(pcfg.cpd.strategy("affine"), Affine)
+    assert isinstance(pcfg.cpd.strategy("rigid"), Rigid)
+    for override, needle in [
+        ("+cpd.strategies.rigid2._target_=pepperjax.cpd.Rigid", "named 'rigid'"),
+        ("cpd.strategies.rigid._target_=pepperjax.models.TruncatedCone", "MStep"),
+        ("cpd.strategies.rigid._target_=pepperjax.cpd.NoSuchStep", "cpd.strategies.rigid"),
+    ]:
+        with pytest.raises(ConfigError, match=needle):
+            pipeline_config(to_plain(_compose("estimate", [override])))
+
+
+def test_a_custom_strategy_runs_through_the_pipeline(tiny_angle_test):
+    """An M-step registered under a new name is what the pipeline runs for that name: here a
+    renamed rigid M-step gives the rigid fit."""
+    from typing import ClassVar
+
+    from pepperjax import io, pipeline
+    from pepperjax.cpd import Rigid
+
+    class RenamedRigid(Rigid):
+        name: ClassVar[str] = "rigid_renamed"
+
+    m = io.open_dataset(tiny_angle_test).get(io.open_dataset(tiny_angle_test).ids[0])
+    base = pipeline_config(to_plain(_compose("estimate", ["model.grid=20"])))
+    custom = pipeline.PipelineConfig(
+        vision=base.vision, cloud=base.cloud, model=base.model, grid=base.grid,
+        cpd=pipeline.CPDParams(method="rigid_renamed", strategies=(RenamedRigid(),)),
+    )  # fmt: skip
+    ref = pipeline.estimate(m, base, "rigid")
+    est = pipeline.estimate(m, custom)
+    assert est.method == "rigid_renamed" and est.fitted and ref.fitted
+    assert abs(est.cutting_point - ref.cutting_point).max() < 1e-3
+    with pytest.raises(Exception, match="rigid_renamed"):
+        pipeline.estimate_batch([m], base, ["rigid_renamed"])

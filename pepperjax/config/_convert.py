@@ -4,7 +4,7 @@ The apps hand over ``OmegaConf.to_container(cfg, resolve=True)``, a plain nested
 ``DictConfig`` works too (it is a mapping), but nothing here depends on it. Types and known keys
 were checked by Hydra against :mod:`pepperjax.config.schema` when the config was composed; ranges
 are checked here, each with a :class:`pepperjax.ConfigError` naming the key. ``_target_`` nodes
-(the fruit model, the posterior method) are built by ``hydra.utils.instantiate``.
+(the fruit model, the CPD strategies) are built by ``hydra.utils.instantiate``.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from ..pipeline import CloudParams, CPDParams, PipelineConfig
 from ._checks import integer, number
 
 __all__ = [
+    "cpd_strategies",
     "dataset_path",
     "fruit_model",
     "instantiate",
@@ -70,13 +71,39 @@ def instantiate(node: Mapping[str, Any], where: str, **kwargs: Any) -> Any:
         raise ConfigError(where, node["_target_"], str(exc).splitlines()[0]) from None
 
 
+def cpd_strategies(section: Mapping[str, Any]) -> tuple[Any, ...]:
+    """The M-steps of ``cpd.strategies`` (name -> ``_target_`` node, e.g. ``rigid:
+    {_target_: pepperjax.cpd.Rigid}``); each key must be its strategy's ``name``. Without the
+    section: affine and rigid."""
+    from ..cpd import Affine, MStep, Rigid
+
+    nodes = section.get("strategies")
+    if not nodes:
+        return (Affine(), Rigid())
+    out = []
+    for name, node in nodes.items():
+        s = instantiate(node, f"cpd.strategies.{name}")
+        if not isinstance(s, MStep):
+            raise ConfigError(f"cpd.strategies.{name}", node.get("_target_"),
+                              "expected a pepperjax.cpd.MStep")  # fmt: skip
+        if s.name != name:
+            raise ConfigError(f"cpd.strategies.{name}", s.name, f"the M-step is named {s.name!r}")
+        out.append(s)
+    return tuple(out)
+
+
 def methods_of(cfg: Mapping[str, Any]) -> list[str]:
-    """``cpd.method`` as a list: ``both`` -> ``["affine", "rigid"]``."""
-    m = str(_get(_get(cfg, "cpd", ""), "method", "cpd"))
+    """``cpd.method`` as a list: ``both`` -> ``["affine", "rigid"]`` (the thesis's comparison),
+    ``all`` -> every name of ``cpd.strategies``."""
+    p = _get(cfg, "cpd", "")
+    m = str(_get(p, "method", "cpd"))
+    names = sorted(p.get("strategies") or ("affine", "rigid"))
     if m == "both":
         return ["affine", "rigid"]
-    if m not in ("rigid", "affine"):
-        raise ConfigError("cpd.method", m, "expected rigid, affine or both")
+    if m == "all":
+        return names
+    if m not in names:
+        raise ConfigError("cpd.method", m, f"expected both, all or one of {names}")
     return [m]
 
 
@@ -143,6 +170,7 @@ def pipeline_config(cfg: Mapping[str, Any], method: str | None = None) -> Pipeli
         w=_num("cpd", "w", _get(p, "w", "cpd"), float, 0.0),
         max_iter=_num("cpd", "max_iter", _get(p, "max_iter", "cpd"), int, 1),
         tol=_num("cpd", "tol", _get(p, "tol", "cpd"), float, 0.0),
+        strategies=cpd_strategies(p),
     )
     if not cpd.w < 1.0:
         raise ConfigError("cpd.w", cpd.w, "must be in [0, 1)")

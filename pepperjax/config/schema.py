@@ -136,11 +136,18 @@ class HalfEllipsoidConf:
 
 @dataclass
 class CPDConf:
-    """:class:`pepperjax.pipeline.CPDParams`; ``method`` also takes ``both`` (affine and rigid,
-    as the thesis compared), ``batch_size`` is :func:`pepperjax.pipeline.estimate_batch`'s."""
+    """:class:`pepperjax.pipeline.CPDParams`; ``method`` is a name of ``strategies`` (the M-steps,
+    ``_target_`` nodes), or ``both`` (affine and rigid, as the thesis compared) or ``all``;
+    ``batch_size`` is :func:`pepperjax.pipeline.estimate_batch`'s."""
 
     method: str = "both"
     w: float = 0.1
+    strategies: dict[str, Any] = field(
+        default_factory=lambda: {
+            "affine": {"_target_": "pepperjax.cpd.Affine"},
+            "rigid": {"_target_": "pepperjax.cpd.Rigid"},
+        }
+    )
     max_iter: int = 30
     tol: float = 1e-5
     batch_size: int = 1
@@ -181,6 +188,9 @@ class EstimateConf:
     posterior: Any = None  # configs/posterior/ (checked by pepperjax.posterior)
     rig: RigConf = field(default_factory=RigConf)
     stem: StemConf = field(default_factory=StemConf)
+    pipeline: Any = None  # configs/pipeline/: prototype2 (default) | prototype1
+    scenario: Any = None  # tables: null (the angle test) | prototype1 (pepperjax.prototype1_study)
+    prototype1: Any = None  # tables scenario=prototype1: the study's settings (checked there)
     seed: int = 0
     progress: bool = True
 
@@ -221,6 +231,9 @@ class ScenarioConf:
     lab_seed: int | None = None  # angle test
     type_weights: list[float] | None = None  # greenhouse
     p_touch: float | None = None  # greenhouse
+    repeats: int | None = None  # prototype1: Table 3-1 grids
+    set_angles_deg: list[float] | None = None  # prototype1: Table 3-1's set angles
+    rig: str | None = None  # prototype1: pepperjax.sim.prototype1.RIGS
 
 
 @dataclass
