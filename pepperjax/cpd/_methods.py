@@ -15,11 +15,12 @@ from jaxtyping import Array, Float
 
 from ._estep import EStats
 
-__all__ = ["METHODS", "Affine", "MStep", "Moments", "Rigid", "Transform", "moments"]
+__all__ = ["METHODS", "Affine", "MStep", "MStepParams", "Moments", "Rigid", "moments"]
 
 
-class Transform(NamedTuple):
-    """``x ~ B y + t``; for rigid ``B = s R``."""
+class MStepParams(NamedTuple):
+    """The M-step's output inside the EM loop, ``x ~ B y + t`` (for rigid ``B = s R``), in the
+    normalized units of the loop; the fit leaves it as a :class:`pepperjax.geometry.Transform`."""
 
     R: Float[Array, "3 3"]
     s: Float[Array, ""]
@@ -27,9 +28,9 @@ class Transform(NamedTuple):
     B: Float[Array, "3 3"]
 
     @staticmethod
-    def identity(dtype) -> Transform:
+    def identity(dtype) -> MStepParams:
         eye = jnp.eye(3, dtype=dtype)
-        return Transform(R=eye, s=jnp.ones((), dtype), t=jnp.zeros(3, dtype), B=eye)
+        return MStepParams(R=eye, s=jnp.ones((), dtype), t=jnp.zeros(3, dtype), B=eye)
 
 
 class Moments(NamedTuple):
@@ -68,7 +69,7 @@ class MStep(eqx.Module):
     min_points: ClassVar[int] = 3
     min_rank: ClassVar[int] = 2
 
-    def __call__(self, mo: Moments) -> tuple[Transform, Float[Array, ""]]:
+    def __call__(self, mo: Moments) -> tuple[MStepParams, Float[Array, ""]]:
         """Return the new transform and the new (unclamped) ``sigma2``."""
         raise NotImplementedError
 
@@ -85,7 +86,7 @@ class Rigid(MStep):
     min_points: ClassVar[int] = 3
     min_rank: ClassVar[int] = 2
 
-    def __call__(self, mo: Moments) -> tuple[Transform, Float[Array, ""]]:
+    def __call__(self, mo: Moments) -> tuple[MStepParams, Float[Array, ""]]:
         U, S, Vt = _svd(mo.A)
         dsign = jnp.sign(jnp.linalg.det(U @ Vt))
         dsign = jnp.where(dsign == 0, 1.0, dsign)
@@ -95,7 +96,7 @@ class Rigid(MStep):
         s = trSC / jnp.trace(mo.YPY)
         t = mo.mu_x - s * (R @ mo.mu_y)
         sigma2 = (mo.xPx - s * trSC) / (3.0 * mo.Np)
-        return Transform(R=R, s=s, t=t, B=s * R), sigma2
+        return MStepParams(R=R, s=s, t=t, B=s * R), sigma2
 
 
 class Affine(MStep):
@@ -109,12 +110,12 @@ class Affine(MStep):
     min_points: ClassVar[int] = 4
     min_rank: ClassVar[int] = 3
 
-    def __call__(self, mo: Moments) -> tuple[Transform, Float[Array, ""]]:
+    def __call__(self, mo: Moments) -> tuple[MStepParams, Float[Array, ""]]:
         B = jnp.linalg.solve(mo.YPY.T, mo.A.T).T
         t = mo.mu_x - B @ mo.mu_y
         sigma2 = (mo.xPx - jnp.sum(mo.A * B)) / (3.0 * mo.Np)
         R, s = polar_rotation_scale(B)
-        return Transform(R=R, s=s, t=t, B=B), sigma2
+        return MStepParams(R=R, s=s, t=t, B=B), sigma2
 
 
 def polar_rotation_scale(B: Float[Array, "3 3"]) -> tuple[Float[Array, "3 3"], Float[Array, ""]]:

@@ -15,7 +15,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 from .._errors import InputError
 from ..geometry import Transform as Fit
 from ._estep import auto_block_size, estep_dense
-from ._methods import METHODS, MStep, Transform, moments
+from ._methods import METHODS, MStep, MStepParams, moments
 from ._result import CPDResult, SolverCode
 from ._truncated import estep_truncated, morton_order, tile_spheres, tiles_needed
 
@@ -331,7 +331,7 @@ def _rank_ok(P, mask, n, min_rank: int):
 
 class _State(NamedTuple):
     it: Int[Array, ""]
-    T: Transform
+    T: MStepParams
     sigma2: Float[Array, ""]
     nll: Float[Array, ""]
     ntol: Float[Array, ""]
@@ -438,7 +438,7 @@ def _register_core(
     def active(st: _State):
         return (st.it < max_iter) & (st.ntol > tol) & ~st.bad
 
-    init = _State(it=jnp.zeros((), jnp.int32), T=Transform.identity(dtype), sigma2=s2,
+    init = _State(it=jnp.zeros((), jnp.int32), T=MStepParams.identity(dtype), sigma2=s2,
                   nll=jnp.asarray(jnp.inf, dtype), ntol=jnp.asarray(jnp.inf, dtype), bad=failed)
     if opts.differentiable:
         def scan_body(st, _):
@@ -456,13 +456,13 @@ def _register_core(
         nonfinite, SolverCode.NONFINITE,
         jnp.where(degenerate | final.bad, SolverCode.DEGENERATE,
                   jnp.where(converged | (tol <= 0), SolverCode.OK, SolverCode.MAX_ITER)))
-    T = jax.tree.map(lambda a, b: jnp.where(usable, a, b), final.T, Transform.identity(dtype))
+    T = jax.tree.map(lambda a, b: jnp.where(usable, a, b), final.T, MStepParams.identity(dtype))
     # --- back to caller units ---
     k = ax / ay
     B = k * T.B
     t = ax * T.t + cx - B @ cy
     s = k * T.s
-    ident = Transform.identity(dtype)
+    ident = MStepParams.identity(dtype)
     B = jnp.where(usable, B, ident.B)
     t = jnp.where(usable, t, ident.t)
     s = jnp.where(usable, s, ident.s)
