@@ -39,13 +39,18 @@ from ._errors import InputError
 
 __all__ = [
     "PARAMS",
+    "READINGS",
     "FitResult",
     "apply_motion",
     "cell_table",
     "fit",
+    "held_out",
+    "held_out_spread",
     "posterior",
+    "replicate",
     "rmse_by_axis",
     "signed_table",
+    "thesis_cells",
 ]
 
 #: (name, size, prior std) of the fitted parameters.
@@ -201,7 +206,7 @@ class _Data:
         f32 = lambda c: jnp.asarray(table[c].to_numpy(float), jnp.float32)  # noqa: E731
         v3 = lambda p: jnp.asarray(table[[f"{p}_{a}" for a in "xyz"]].to_numpy(float),  # noqa: E731
                                    jnp.float32)  # fmt: skip
-        fruits = table["fruit"].to_numpy(int)
+        fruits = table["draw" if "draw" in table else "fruit"].to_numpy(int)
         pose = (table["alpha_deg"].round().astype(int) * 1000
                 + table["beta_deg"].round().astype(int)).to_numpy()  # fmt: skip
         zf = np.stack([np.random.default_rng([seed, int(f), 7]).standard_normal(4)
@@ -271,13 +276,17 @@ def _motion_errors(theta: jax.Array, d: _Data, code: bool) -> jax.Array:
 def apply_motion(table: pd.DataFrame, values: Mapping[str, Any], *, code: bool = False,
                  seed: int = 0) -> pd.DataFrame:  # fmt: skip
     """``table`` (:func:`signed_table`) with absolute errors ``ex_mm, ey_mm, ez_mm, total_mm``
-    in nominal P under the rigid-motion sources ``values`` (names of :data:`PARAMS`) and the
-    nominal truth; ``code``: the thesis code's cutting-point definition."""
+    (and the signed ``sx_mm, sy_mm, sz_mm``: estimate minus truth) in nominal P under the
+    rigid-motion sources ``values`` (names of :data:`PARAMS`) and the nominal truth; ``code``:
+    the thesis code's cutting-point definition."""
     d = _Data.of(table, seed)
-    e = np.abs(np.asarray(_motion_errors(jnp.asarray(pack(values), jnp.float32), d, code)))
-    out = table[["measurement_id", "method", "fruit", "alpha_deg", "beta_deg"]].copy()
+    signed = np.asarray(_motion_errors(jnp.asarray(pack(values), jnp.float32), d, code))
+    e = np.abs(signed)
+    keep = ["measurement_id", "method", "fruit", "alpha_deg", "beta_deg"]
+    out = table[keep + (["draw"] if "draw" in table else [])].copy()
     for i, a in enumerate(_AX):
         out[f"{a}_mm"] = e[:, i]
+        out[f"s{a[1]}_mm"] = signed[:, i]
     out["total_mm"] = np.linalg.norm(e, axis=1)
     out["status"] = "ok"
     return out
@@ -285,24 +294,60 @@ def apply_motion(table: pd.DataFrame, values: Mapping[str, Any], *, code: bool =
 
 # -- cell statistics and the fit ---------------------------------------------------------------
 
+#: How Table 3-2's per-axis columns are read. ``abs``: mean and std of ``|e|``; ``signed``:
+#: ``|mean e|`` and std of the signed ``e`` (several cells read e.g. 1.0 +- 3.1 mm, hard to get
+#: from ``|e|``). The total is ``|e|`` either way.
+READINGS = ("abs", "signed")
+_STATS = (*_AX, "total")
+
 
 def _cells(table: pd.DataFrame) -> tuple[np.ndarray, list[tuple[str, float, float]]]:
     """Cell index per row and the cell keys ``(method, beta, alpha)``."""
-    keys = list(
-        table[["method", "beta_deg", "alpha_deg"]].itertuples(index=False, name=None)
-    )
+    keys = list(table[["method", "beta_deg", "alpha_deg"]].itertuples(index=False, name=None))
     uniq = sorted(set(keys))
     pos = {k: i for i, k in enumerate(uniq)}
     return np.array([pos[k] for k in keys]), uniq
 
 
-def cell_table(rows: pd.DataFrame) -> pd.DataFrame:
-    """Long table of cell means / stds: ``method, beta_deg, alpha_deg, axis, mean, std, n``."""
+def replicate(table: pd.DataFrame, n_rep: int) -> pd.DataFrame:
+    """``n_rep`` copies of a signed table, each with its own random-effect draws (column
+    ``draw``): cell statistics of the random sources then average over ``n_rep`` realisations
+    instead of learning one set of draws."""
+    if n_rep < 1:
+        raise InputError("n_rep", n_rep, "must be >= 1")
+    fr = table["fruit"].to_numpy(int)
+    return pd.concat([table.assign(draw=fr + 100003 * r) for r in range(n_rep)],
+                     ignore_index=True)  # fmt: skip
+
+
+def _signed_of(rows: pd.DataFrame) -> np.ndarray:
+    """Signed errors (n, 3): ``s{x,y,z}_mm`` (:func:`apply_motion`) or ``cp - true`` (results)."""
+    if "sx_mm" in rows:
+        return rows[["sx_mm", "sy_mm", "sz_mm"]].to_numpy(float)
+    if "cp_x" in rows:
+        return (rows[["cp_x", "cp_y", "cp_z"]].to_numpy(float)
+                - rows[["true_x", "true_y", "true_z"]].to_numpy(float))  # fmt: skip
+    raise InputError("rows", list(rows.columns)[:8], "no signed errors (sx_mm or cp_x/true_x)")
+
+
+def cell_table(rows: pd.DataFrame, reading: str = "abs") -> pd.DataFrame:
+    """Long table of cell means / stds: ``method, beta_deg, alpha_deg, axis, mean, std, n``
+    (``reading``: :data:`READINGS`; the total is always ``|e|``)."""
+    if reading not in READINGS:
+        raise InputError("reading", reading, f"expected one of {READINGS}")
+    if "status" in rows:
+        rows = rows[rows["status"] == "ok"]
+    rows = rows.copy()
+    if reading == "signed":
+        s = _signed_of(rows)
+        for i, a in enumerate(_AX):
+            rows[f"{a}_mm"] = s[:, i]
     recs = []
     for (m, b, a), g in rows.groupby(["method", "beta_deg", "alpha_deg"]):
-        for ax in (*_AX, "total"):
+        for ax in _STATS:
             v = g[f"{ax}_mm"].to_numpy(float)
-            recs.append(dict(method=m, beta_deg=b, alpha_deg=a, axis=ax, mean=v.mean(),
+            mean = v.mean() if ax == "total" or reading == "abs" else abs(v.mean())
+            recs.append(dict(method=m, beta_deg=b, alpha_deg=a, axis=ax, mean=mean,
                              std=v.std(ddof=1) if v.size > 1 else np.nan, n=v.size))  # fmt: skip
     return pd.DataFrame(recs)
 
@@ -312,7 +357,7 @@ def thesis_cells(thesis_32: pd.DataFrame) -> pd.DataFrame:
     recs = []
     for _, r in thesis_32.iterrows():
         for m, pre in (("affine", "aff"), ("rigid", "rig")):
-            for ax in (*_AX, "total"):
+            for ax in _STATS:
                 recs.append(
                     dict(
                         method=m,
@@ -328,13 +373,14 @@ def thesis_cells(thesis_32: pd.DataFrame) -> pd.DataFrame:
 
 
 def _targets(table, thesis_long, keep):
-    """Per (cell, axis): thesis mean and its sd, aligned with :func:`_cells` of ``table``."""
+    """Per (cell, statistic): thesis mean and std, aligned with :func:`_cells` of ``table``
+    (columns :data:`_STATS`; NaN where not kept or not in the thesis)."""
     idx, keys = _cells(table)
     th = thesis_long.set_index(["method", "beta_deg", "alpha_deg", "axis"])
-    mean = np.full((len(keys), 3), np.nan)
-    sd = np.full((len(keys), 3), np.nan)
+    mean = np.full((len(keys), len(_STATS)), np.nan)
+    sd = np.full((len(keys), len(_STATS)), np.nan)
     for i, (m, b, a) in enumerate(keys):
-        for j, ax in enumerate(_AX):
+        for j, ax in enumerate(_STATS):
             k = (m, float(b), float(a), ax)
             if k in th.index and keep(m, b, a):
                 mean[i, j] = th.loc[k, "mean"]
@@ -342,24 +388,47 @@ def _targets(table, thesis_long, keep):
     return idx, keys, mean, sd
 
 
-def _residual_fn(table, thesis_long, keep, code, seed, model_sd):
+def _residual_fn(table, thesis_long, keep, code, seed, model_sd, spread=False, reading="abs",
+                 n_thesis=10):  # fmt: skip
+    """Standardised residuals of the cell statistics. Means: sampling sd ``std / sqrt(n)`` and
+    ``model_sd`` in quadrature; with ``spread`` also the cell stds (sampling sd
+    ``std / sqrt(2 (n - 1))``, ``model_sd / 2`` in quadrature) and the total's mean and std."""
+    if reading not in READINGS:
+        raise InputError("reading", reading, f"expected one of {READINGS}")
     d = _Data.of(table, seed)
     idx, keys, mean, sd = _targets(table, thesis_long, keep)
-    ok = np.isfinite(mean) & np.isfinite(sd)
+    if not spread:  # the per-axis means only
+        mean[:, 3] = np.nan
     n_cells = len(keys)
     counts = np.bincount(idx, minlength=n_cells).astype(np.float32)
-    sigma = np.sqrt(np.where(ok, sd, 1.0) ** 2 / 10.0 + model_sd**2)
+    ok_m = np.isfinite(mean) & np.isfinite(sd)
+    ok_s = np.isfinite(sd) & spread & (counts[:, None] > 1)
+    w_m = np.where(ok_m, 1.0 / np.sqrt(np.where(ok_m, sd, 1.0) ** 2 / n_thesis + model_sd**2), 0)
+    w_s = np.where(ok_s, 1.0 / np.sqrt(np.where(ok_s, sd, 1.0) ** 2 / (2.0 * (n_thesis - 1))
+                                       + (model_sd / 2.0) ** 2), 0.0)  # fmt: skip
     idx_j = jnp.asarray(idx)
-    w = jnp.asarray(np.where(ok, 1.0 / sigma, 0.0), jnp.float32)
-    target = jnp.asarray(np.where(ok, mean, 0.0), jnp.float32)
+    wm, ws = jnp.asarray(w_m, jnp.float32), jnp.asarray(w_s, jnp.float32)
+    tm = jnp.asarray(np.where(ok_m, mean, 0.0), jnp.float32)
+    ts = jnp.asarray(np.where(ok_s, sd, 0.0), jnp.float32)
     cnt = jnp.asarray(np.maximum(counts, 1.0))[:, None]
+    dof = jnp.asarray(np.maximum(counts - 1.0, 1.0))[:, None]
+    signed = reading == "signed"
 
     def residuals(theta, _args=None):
-        e = jnp.sqrt(_motion_errors(theta, d, code) ** 2 + 1e-6)  # smooth |e|
-        sums = jax.ops.segment_sum(e, idx_j, num_segments=n_cells)
-        return ((sums / cnt - target) * w).reshape(-1)
+        e = _motion_errors(theta, d, code)
+        v = e if signed else jnp.sqrt(e**2 + 1e-6)  # smooth |e|
+        v = jnp.concatenate([v, jnp.sqrt(jnp.sum(e**2, -1, keepdims=True) + 1e-6)], -1)
+        m = jax.ops.segment_sum(v, idx_j, num_segments=n_cells) / cnt
+        ss = jax.ops.segment_sum((v - m[idx_j]) ** 2, idx_j, num_segments=n_cells)
+        s = jnp.sqrt(ss / dof + 1e-6)
+        if signed:
+            m = m.at[:, :3].set(jnp.sqrt(m[:, :3] ** 2 + 1e-2))  # smooth |mean e|
+        r = [((m - tm) * wm).reshape(-1)]
+        if spread:
+            r.append(((s - ts) * ws).reshape(-1))
+        return jnp.concatenate(r)
 
-    return residuals, int(ok.sum())
+    return residuals, int(ok_m.sum() + ok_s.sum())
 
 
 @dataclass(frozen=True)
@@ -371,6 +440,8 @@ class FitResult:
     chi2: float
     n_targets: int
     code: bool
+    spread: bool = False
+    reading: str = "abs"
 
     def profile_values(self) -> dict[str, Any]:
         """The values as :class:`~pepperjax.sim.profiles.RigProfile` fields (sds >= 0)."""
@@ -391,19 +462,29 @@ def fit(
     init: Mapping[str, Any] | None = None,
     fixed: Mapping[str, Any] | None = None,
     max_steps: int = 200,
+    spread: bool = False,
+    reading: str = "abs",
+    n_rep: int = 1,
 ) -> FitResult:
     """Least-squares fit (optimistix Levenberg-Marquardt) of :data:`PARAMS` to the thesis's
-    cell means of the cells ``keep(method, beta, alpha)`` selects.
+    cell statistics of the cells ``keep(method, beta, alpha)`` selects.
 
-    ``model_sd`` (mm) is added in quadrature to each cell mean's sampling sd (thesis std /
-    sqrt(10)): the discrepancy the rigid motions cannot explain. ``fixed`` holds parameters at
-    given values (the random-effect stds by default: fitted on one set of draws they learn the
-    draws, not the rig).
+    Without ``spread``: the per-axis cell means only, the random-effect stds held at ``fixed``
+    (their assumed sizes by default: fitted to means on one set of draws they learn the draws,
+    not the rig). With ``spread``: the cell means and stds of every axis and of the total, the
+    random-effect stds free (only ``range_bias_mm`` fixed, at 0, by default), over ``n_rep``
+    realisations of the random effects (:func:`replicate`). ``model_sd`` (mm) is added in
+    quadrature to each cell mean's sampling sd (thesis std / sqrt(10)): the discrepancy the
+    rigid motions cannot explain. ``reading``: :data:`READINGS`.
     """
     import optimistix as optx
 
-    fixed = dict(_DEFAULT_FIXED if fixed is None else fixed)
-    residuals, n = _residual_fn(table, thesis_long, keep, code, seed, model_sd)
+    if fixed is None:
+        fixed = {"range_bias_mm": 0.0} if spread else _DEFAULT_FIXED
+    fixed = dict(fixed)
+    if n_rep > 1:
+        table = replicate(table, n_rep)
+    residuals, n = _residual_fn(table, thesis_long, keep, code, seed, model_sd, spread, reading)
     names = [nm for nm, k, _ in PARAMS for _ in range(k)]
     free = np.array([nm not in fixed for nm in names])
     base = jnp.asarray(pack({**dict(init or {}), **fixed}), jnp.float32)
@@ -422,7 +503,7 @@ def fit(
     )
     theta = np.asarray(full(sol.value), float)
     chi2 = float(jnp.sum(residuals(full(sol.value)) ** 2))
-    return FitResult(unpack(theta), theta, chi2, n, code)
+    return FitResult(unpack(theta), theta, chi2, n, code, spread, reading)
 
 
 def posterior(
@@ -436,12 +517,17 @@ def posterior(
     n_walkers: int = 32,
     n_steps: int = 400,
     burn: int = 150,
+    n_rep: int = 1,
 ) -> pd.DataFrame:
-    """emcee samples of :data:`PARAMS` (Gaussian likelihood of :func:`fit`, Gaussian priors);
-    returns ``name, mean, q05, q50, q95`` per scalar parameter (sds as absolute values)."""
+    """emcee samples of :data:`PARAMS` (Gaussian likelihood of :func:`fit` with ``start``'s
+    settings, Gaussian priors); returns ``name, mean, q05, q50, q95`` per scalar parameter
+    (sds as absolute values)."""
     import emcee
 
-    residuals, _ = _residual_fn(table, thesis_long, keep, start.code, seed, model_sd)
+    if n_rep > 1:
+        table = replicate(table, n_rep)
+    residuals, _ = _residual_fn(table, thesis_long, keep, start.code, seed, model_sd,
+                                start.spread, start.reading)  # fmt: skip
     prior_sd = np.concatenate([[s] * k for _, k, s in PARAMS])
     logp_j = jax.jit(lambda th: -0.5 * jnp.sum(residuals(th) ** 2))
 
@@ -466,22 +552,26 @@ def rmse_by_axis(
     rows: pd.DataFrame,
     thesis_long: pd.DataFrame,
     keep=lambda method, beta, alpha: alpha > 0,
+    *,
+    stat: str = "mean",
+    reading: str = "abs",
 ) -> pd.DataFrame:
-    """RMSE (mm) of the cell means of ``rows`` against the thesis's, per method and axis, over
-    the cells ``keep`` selects: ``method, axis, rmse_mm, n_cells``."""
-    ours = cell_table(rows)
+    """RMSE (mm) of the cell ``stat`` (``mean`` or ``std``) of ``rows`` against the thesis's,
+    per method and axis, over the cells ``keep`` selects: ``method, axis, rmse_mm, n_cells``."""
+    if stat not in ("mean", "std"):
+        raise InputError("stat", stat, "expected mean or std")
+    ours = cell_table(rows, reading)
     m = ours.merge(thesis_long, on=["method", "beta_deg", "alpha_deg", "axis"],
                    suffixes=("", "_thesis"))  # fmt: skip
     m = m[[keep(a, b, c) for a, b, c in zip(m["method"], m["beta_deg"], m["alpha_deg"],
                                             strict=True)]]  # fmt: skip
-    m = m[np.isfinite(m["mean_thesis"])]
+    m = m[np.isfinite(m[f"{stat}_thesis"]) & np.isfinite(m[stat])]
     out = []
     for (meth, ax), g in m.groupby(["method", "axis"]):
-        out.append(dict(method=meth, axis=ax,
-                        rmse_mm=float(np.sqrt(np.mean((g["mean"] - g["mean_thesis"]) ** 2))),
+        d = g[stat] - g[f"{stat}_thesis"]
+        out.append(dict(method=meth, axis=ax, rmse_mm=float(np.sqrt(np.mean(d**2))),
                         n_cells=len(g)))  # fmt: skip
     return pd.DataFrame(out)
-
 
 
 def held_out(
@@ -504,3 +594,36 @@ def held_out(
             r.insert(0, "definition", "code" if code else "axis")
             recs.append(r)
     return fits, pd.concat(recs, ignore_index=True)
+
+
+def held_out_spread(
+    table: pd.DataFrame,
+    thesis_long: pd.DataFrame,
+    start: Mapping[str, Any],
+    *,
+    code: bool = True,
+    reading: str = "abs",
+    seed: int = 0,
+    n_rep: int = 8,
+    model_sd: float = 2.0,
+) -> tuple[FitResult, pd.DataFrame]:
+    """Fit means and spreads (:func:`fit` with ``spread``) on the ``alpha <= 0`` cells from
+    ``start`` (e.g. the profile's values), predict the ``alpha > 0`` cells.
+
+    Returns the fit and a table ``values, stat, method, axis, rmse_mm, n_cells`` of held-out
+    RMSEs of cell means and stds for ``fitted`` and for ``start`` (over ``n_rep`` realisations
+    of the random effects, drawn apart from the fit's: seed ``seed + 1``).
+    """
+    res = fit(table, thesis_long, code=code, seed=seed, model_sd=model_sd, spread=True,
+              reading=reading, n_rep=n_rep, init=start)  # fmt: skip
+    rep = replicate(table, n_rep)
+    held = lambda m, b, a: a > 0  # noqa: E731
+    recs = []
+    for label, v in (("fitted", res.values), ("start", dict(start))):
+        rows = apply_motion(rep, v, code=code, seed=seed + 1)
+        for stat in ("mean", "std"):
+            r = rmse_by_axis(rows, thesis_long, held, stat=stat, reading=reading)
+            r.insert(0, "stat", stat)
+            r.insert(0, "values", label)
+            recs.append(r)
+    return res, pd.concat(recs, ignore_index=True)

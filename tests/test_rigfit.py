@@ -166,6 +166,7 @@ def test_replicas_draw_their_own_random_effects_and_signed_cells_read_the_sign()
         rigfit.cell_table(rows, reading="square")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("reading", ["abs", "signed"])
 def test_spread_fit_recovers_known_random_effect_stds(reading):
     t = _table(n_fruits=3, bias=(0.0, 0.0, 0.0))

@@ -315,31 +315,34 @@ THESIS_DOCUMENTED = RigProfile(
 )
 """The thesis's rig with only what its text and code document (assumed sources at 0)."""
 
-_FIT = "fitted: Table 3-2, alpha <= 0 half (pepperjax.rigfit)"
-_FITTED = ("platform_rot_deg", "platform_offset_mm", "servo_bias_deg", "mount_shift_mm")
+_FIT = "fitted: Table 3-2 cell means and stds, alpha <= 0 half (pepperjax.rigfit)"
+_FITTED = (
+    "platform_rot_deg", "platform_offset_mm", "servo_bias_deg", "mount_shift_mm",
+    "range_bias_fruit_sd_mm", "mount_tilt_sd_deg", "mount_shift_sd_mm", "servo_sd_deg",
+)  # fmt: skip
 THESIS = replace(
     THESIS_DOCUMENTED.with_values(
         name="thesis",
         # simulated sources: assumed (a simulation each; not fitted)
-        range_bias_fruit_sd_mm=3.0,
         incidence_bias_mm=8.0,
         dropout_cos=0.25,
         mixed_pixel_prob=0.5,
         slice_sd_mm=2.0,
-        mount_tilt_sd_deg=1.5,
-        mount_shift_sd_mm=2.0,
-        servo_sd_deg=0.5,
-        # rigid motions: fitted
-        platform_rot_deg=(-2.29, 0.5, 0.36),
-        platform_offset_mm=(3.44, -21.67, -11.62),
-        servo_bias_deg=(0.99, 0.51),
-        mount_shift_mm=18.01,
+        # rigid motions and their random effects: fitted (means and spreads of Table 3-2)
+        platform_rot_deg=(-1.58, 0.19, 0.32),
+        platform_offset_mm=(-11.09, -5.46, -18.85),
+        servo_bias_deg=(-1.95, -5.62),
+        mount_shift_mm=24.87,
+        range_bias_fruit_sd_mm=3.80,
+        mount_tilt_sd_deg=1.34,
+        mount_shift_sd_mm=6.96,
+        servo_sd_deg=1.04,
     ),
     sources={
         **THESIS_DOCUMENTED.sources,
         **dict.fromkeys(_FITTED, _FIT),
         "range_bias_mm": "assumed 0: indistinguishable from platform_offset_mm[0] (x_M)",
-        "stem_definition": _DOC["stem_definition"] + "; preferred by the fit (chi2 519 vs 692)",
+        "stem_definition": _DOC["stem_definition"] + "; preferred by the fit (chi2 839 vs 917)",
     },
 )
 """The thesis's rig: documented values plus the assumed / fitted sources (docs/rig_profiles.md)."""
