@@ -23,7 +23,7 @@ def run(cfg: Any) -> dict[str, Any]:
     rows = run_estimates(plain).rows
     here = Path.cwd()
     evaluation.write_results(rows, here / "results.parquet")
-    metrics = evaluation.summarize(rows, tuple(int(v) for v in cfg.evaluation.limits_mm))
+    metrics = evaluation.summarize(rows, limits=tuple(int(v) for v in cfg.evaluation.limits_mm))
     overrides = {}
     try:
         from hydra.core.hydra_config import HydraConfig

@@ -31,7 +31,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     root = Path(a.sweep_dir)
     df.to_csv(root / "report.csv", index=False)
     df.to_parquet(root / "report.parquet", index=False)
-    md = to_markdown(df.drop(columns=[c for c in df.columns if c.startswith("status.")]), ".2f")
+    shown = df.drop(columns=[c for c in df.columns if c.startswith("status.")])
+    md = to_markdown(shown, floatfmt=".2f")
     (root / "report.md").write_text(md + "\n")
     print(md)
     failed = df[df["failed"].notna()] if "failed" in df.columns else df.iloc[:0]

@@ -77,7 +77,7 @@ def test_per_position_counting_differs_from_per_measurement():
     pos = ev.per_position_counts(rows, limits=(25, 15))
     assert pos.set_index("limit_mm").loc[25, "positions_within"] == 1
     assert pos.set_index("limit_mm").loc[15, "positions_within"] == 0
-    assert ev.table_3_3(rows, (25,)).loc[0, "rig_total_pct"] == pytest.approx(50.0)
+    assert ev.table_3_3(rows, limits=(25,)).loc[0, "rig_total_pct"] == pytest.approx(50.0)
 
 
 def test_subset_and_inclination():
@@ -87,12 +87,12 @@ def test_subset_and_inclination():
             ("affine", 15.0, -30.0): [(5.0, 0.0, 0.0)],
         }
     )
-    sub = ev.subset_frequency(rows, 30.0, (25,))
+    sub = ev.subset_frequency(rows, max_inclination_deg=30.0, limits=(25,))
     assert sub.loc[0, "aff_total_pct"] == pytest.approx(100.0)
     inc = ev.error_by_inclination(rows)
     assert sorted(inc["inclination_deg"]) == [30.0, 45.0]
     np.testing.assert_allclose(
-        ev.inclination_deg([30.0], [40.0], "tilt"),
+        ev.inclination_deg([30.0], [40.0], rule="tilt"),
         np.degrees(np.arccos(np.cos(np.radians(30)) * np.cos(np.radians(40)))),
     )
 
@@ -130,7 +130,7 @@ def test_score_bands_and_greenhouse_summary():
 def test_markdown_and_comparison():
     ours = ev.thesis_table("3-2").copy()
     ours["aff_total_mean"] += 1.0
-    d = ev.largest_differences(ours, ev.thesis_table("3-2"), 3)
+    d = ev.largest_differences(ours, ev.thesis_table("3-2"), k=3)
     assert np.allclose(d["diff"].abs(), 1.0)
     md = ev.to_markdown(ev.compare_table_3_3(ev.thesis_table("3-3"), ev.thesis_table("3-3")))
     assert md.startswith("| limit_mm") and "77.6" in md

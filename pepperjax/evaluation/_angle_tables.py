@@ -69,7 +69,7 @@ def axis_errors(computed: ArrayLike, truth: ArrayLike) -> np.ndarray:
     return np.concatenate([e, np.linalg.norm(e, axis=-1, keepdims=True)], axis=-1)
 
 
-def inclination_deg(alpha_deg: ArrayLike, beta_deg: ArrayLike, rule: str = "ring") -> np.ndarray:
+def inclination_deg(alpha_deg: ArrayLike, beta_deg: ArrayLike, *, rule: str = "ring") -> np.ndarray:
     """Inclination of a platform position.
 
     ``rule="ring"``: ``max(|alpha|, |beta|)`` — the ring of the 7 x 7 grid a position lies on (the
@@ -122,7 +122,7 @@ def table_3_2(rows: pd.DataFrame, *, ddof: int = 1) -> pd.DataFrame:
 
 
 def per_measurement_frequency(
-    rows: pd.DataFrame, limits: Sequence[float] = (25, 20, 15)
+    rows: pd.DataFrame, *, limits: Sequence[float] = (25, 20, 15)
 ) -> pd.DataFrame:
     """Share (%) of all measurements whose error is under each limit, per method and axis."""
     r = _with_miss(_check(rows))
@@ -138,12 +138,14 @@ def per_measurement_frequency(
     return pd.DataFrame(recs)
 
 
-def table_3_3(rows: pd.DataFrame, limits: Sequence[float] = (25, 20, 15)) -> pd.DataFrame:
+def table_3_3(rows: pd.DataFrame, *, limits: Sequence[float] = (25, 20, 15)) -> pd.DataFrame:
     """Table 3-3 (per-measurement counting), columns as ``table_3_3_error_frequency.csv``."""
-    return per_measurement_frequency(rows, limits)
+    return per_measurement_frequency(rows, limits=limits)
 
 
-def per_position_counts(rows: pd.DataFrame, limits: Sequence[float] = (25, 20, 15)) -> pd.DataFrame:
+def per_position_counts(
+    rows: pd.DataFrame, *, limits: Sequence[float] = (25, 20, 15)
+) -> pd.DataFrame:
     """Journal counting: positions whose mean total error is under each limit, per method.
 
     A position's mean is over its fitted measurements; a position with none fitted counts as a
@@ -172,21 +174,23 @@ def per_position_counts(rows: pd.DataFrame, limits: Sequence[float] = (25, 20, 1
 
 
 def subset_frequency(
-    rows: pd.DataFrame, max_inclination_deg: float = 30.0, limits: Sequence[float] = (25, 20, 15)
+    rows: pd.DataFrame,
+    *,
+    max_inclination_deg: float = 30.0, limits: Sequence[float] = (25, 20, 15)
 ) -> pd.DataFrame:
     """Per-measurement % under each limit for positions with ``|alpha|, |beta| <= max``."""
     r = _check(rows)
     keep = (r["alpha_deg"].abs() <= max_inclination_deg) & (
         r["beta_deg"].abs() <= max_inclination_deg
     )
-    return per_measurement_frequency(r[keep], limits)
+    return per_measurement_frequency(r[keep], limits=limits)
 
 
-def error_by_inclination(rows: pd.DataFrame, rule: str = "ring") -> pd.DataFrame:
+def error_by_inclination(rows: pd.DataFrame, *, rule: str = "ring") -> pd.DataFrame:
     """Mean and std of each error by inclination and method (Fig. 3-13/3-14; fitted only)."""
     r = _check(rows)
     r = r[r["status"].isin(FITTED)].copy()
-    r["inclination_deg"] = inclination_deg(r["alpha_deg"], r["beta_deg"], rule)
+    r["inclination_deg"] = inclination_deg(r["alpha_deg"], r["beta_deg"], rule=rule)
     if rule == "tilt":
         r["inclination_deg"] = np.round(r["inclination_deg"], 0)
     agg = {f"{ax}_mm": ["mean", "std"] for ax in AXES}

@@ -8,7 +8,7 @@ import pandas as pd
 __all__ = ["compare_table_3_2", "compare_table_3_3", "largest_differences", "to_markdown"]
 
 
-def to_markdown(df: pd.DataFrame, floatfmt: str = ".1f") -> str:
+def to_markdown(df: pd.DataFrame, *, floatfmt: str = ".1f") -> str:
     """A GitHub Markdown table (no extra dependency: ``tabulate`` is not needed)."""
     cols = [str(c) for c in df.columns]
     lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
@@ -44,7 +44,7 @@ def compare_table_3_3(ours: pd.DataFrame, thesis: pd.DataFrame) -> pd.DataFrame:
     return m[["limit_mm"] + [x for c in cols for x in (c, f"{c}_thesis")]]
 
 
-def largest_differences(ours: pd.DataFrame, thesis: pd.DataFrame, k: int = 8) -> pd.DataFrame:
+def largest_differences(ours: pd.DataFrame, thesis: pd.DataFrame, *, k: int = 8) -> pd.DataFrame:
     """The k cells of Table 3-2 (means) where ours and the thesis's differ most."""
     keys = ["rot_beta_deg", "rot_alpha_deg"]
     cols = [c for c in thesis.columns if c.endswith("_mean") and c in ours.columns]

@@ -41,7 +41,7 @@ DEFAULT_BANDS: tuple[tuple[float, float], ...] = (
 
 
 def score_distance(
-    distance_mm: ArrayLike, bands: Sequence[tuple[float, float]] = DEFAULT_BANDS
+    distance_mm: ArrayLike, *, bands: Sequence[tuple[float, float]] = DEFAULT_BANDS
 ) -> np.ndarray:
     """Points of each distance by bands: the first band whose limit it is under; NaN/inf -> 0."""
     d = np.asarray(distance_mm, float)
@@ -57,7 +57,7 @@ def score_distance(
 
 
 def score_rows(
-    rows: pd.DataFrame, bands: Sequence[tuple[float, float]] = DEFAULT_BANDS
+    rows: pd.DataFrame, *, bands: Sequence[tuple[float, float]] = DEFAULT_BANDS
 ) -> pd.DataFrame:
     """Add ``score_3d`` (and ``score_image`` when ``err_image_mm`` exists) to the results rows.
 
@@ -69,10 +69,10 @@ def score_rows(
     r = rows.copy()
     fitted = r["status"].isin(FITTED).to_numpy()
     d3 = np.where(fitted, r["err3d_m_mm"].to_numpy(float), np.inf)
-    r["score_3d"] = score_distance(d3, bands)
+    r["score_3d"] = score_distance(d3, bands=bands)
     if "err_image_mm" in r.columns:
         di = np.where(fitted, r["err_image_mm"].to_numpy(float), np.inf)
-        r["score_image"] = score_distance(di, bands)
+        r["score_image"] = score_distance(di, bands=bands)
     return r
 
 

@@ -66,9 +66,9 @@ def write_angle_test_tables(
     out = Path(out)
     max_incl = float(max_inclination_deg)
     t32 = table_3_2(rows)
-    t33 = table_3_3(rows, limits)
-    pos = per_position_counts(rows, limits)
-    sub = subset_frequency(rows, max_incl, limits)
+    t33 = table_3_3(rows, limits=limits)
+    pos = per_position_counts(rows, limits=limits)
+    sub = subset_frequency(rows, max_inclination_deg=max_incl, limits=limits)
     inc = error_by_inclination(rows)
     t32.to_csv(out / "table_3_2.csv", index=False, float_format="%.2f")
     t33.to_csv(out / "table_3_3.csv", index=False, float_format="%.2f")
@@ -123,7 +123,7 @@ def write_angle_test_tables(
     parts.append(
         _md(
             "Table 3-2 — cells that differ most from the thesis",
-            largest_differences(t32, th32, 10),
+            largest_differences(t32, th32, k=10),
         )
     )
     report = "\n".join(parts)
@@ -172,7 +172,7 @@ def greenhouse_report(rows: pd.DataFrame, out: str | Path) -> tuple[pd.DataFrame
     fails.to_csv(out / "dbscan_failures.csv", index=False)
     md = [
         "## Greenhouse (simulated twin) — objective scores\n",
-        to_markdown(summary, ".2f"),
+        to_markdown(summary, floatfmt=".2f"),
         "\n### DBSCAN failures\n",
         to_markdown(fails),
         "\n### Thesis (real greenhouse, visual score)\n",

@@ -45,6 +45,7 @@ def _fruit_ids(values: list[Any]) -> pd.Series:
 def estimate_rows(
     estimates: Iterable[PoseEstimate],
     measurements: dict[str, Any],
+    *,
     to_platform: Callable[[Any, Any], Any] | None = platform_point,
 ) -> pd.DataFrame:
     """One row per (measurement, method): the columns of ``results.parquet`` (see
@@ -224,13 +225,13 @@ def estimate_dataset(
         if cut and not est.reason.startswith(cut):
             est.reason = f"{cut}; {est.reason}" if est.reason else cut
     estimates = estimates + unreadable
-    rows = estimate_rows(estimates, infos, to_platform)
+    rows = estimate_rows(estimates, infos, to_platform=to_platform)
     if len(rows):
         rows["wall_s_per_measurement"] = wall / max(len(infos), 1)
     return DatasetRun(rows, estimates, infos)
 
 
-def summarize(rows: pd.DataFrame, limits: Sequence[float] = (25, 20, 15)) -> dict[str, Any]:
+def summarize(rows: pd.DataFrame, *, limits: Sequence[float] = (25, 20, 15)) -> dict[str, Any]:
     """Per-method summary of a results table: counts by status, mean/median total error and the
     % of measurements under each limit (unfitted measurements count as misses, as a robot would
     see them), mean stage timings."""

@@ -106,7 +106,7 @@ def rule_columns(
     return pd.DataFrame(recs)
 
 
-def apply_rules(rows: pd.DataFrame, truth: str = "exact", stem: str = "axis") -> pd.DataFrame:
+def apply_rules(rows: pd.DataFrame, *, truth: str = "exact", stem: str = "axis") -> pd.DataFrame:
     """Results rows with ``ex_mm, ey_mm, ez_mm, total_mm`` (and ``cp_*``, ``true_*``) under the
     rules. ``rows`` needs ``cp_x.. true_x..`` and, for non-default rules, the columns of
     :func:`rule_columns` (merged on ``measurement_id, method``). ``exact`` + ``axis`` returns
@@ -151,10 +151,10 @@ def with_rules(
 ) -> pd.DataFrame:
     """:func:`apply_rules` on a results table, computing the :func:`rule_columns` it needs."""
     if truth == "exact" and stem == "axis":
-        return apply_rules(rows, truth, stem)
+        return apply_rules(rows, truth=truth, stem=stem)
     rc = rule_columns(estimates, measurements, model)
     merged = rows.merge(rc, on=["measurement_id", "method"], how="left")
-    return apply_rules(merged, truth, stem)
+    return apply_rules(merged, truth=truth, stem=stem)
 
 
 def resolve_rules(truth: str | None, stem: str | None, rig: Any = None) -> tuple[str, str]:

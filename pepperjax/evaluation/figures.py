@@ -61,7 +61,7 @@ def text_colour(rgba: Any) -> str:
     return "k" if (lum + 0.05) / 0.05 >= 1.05 / (lum + 0.05) else "w"
 
 
-def error_heatmaps(rows: pd.DataFrame, path: str | Path, methods=("affine", "rigid")) -> Path:
+def error_heatmaps(rows: pd.DataFrame, path: str | Path, *, methods=("affine", "rigid")) -> Path:
     """Mean error over (alpha, beta) per method (columns) and axis (rows), like Fig. 3-12.
 
     Each cell is labelled with its value (mm, one decimal) in black or white, whichever reads
@@ -103,10 +103,10 @@ def error_heatmaps(rows: pd.DataFrame, path: str | Path, methods=("affine", "rig
     return _save(fig, path)
 
 
-def error_vs_inclination(rows: pd.DataFrame, path: str | Path, rule: str = "ring") -> Path:
+def error_vs_inclination(rows: pd.DataFrame, path: str | Path, *, rule: str = "ring") -> Path:
     """Mean error (+- std) against inclination per method and axis, like Fig. 3-13/3-14."""
     plt = _plt()
-    t = error_by_inclination(rows, rule)
+    t = error_by_inclination(rows, rule=rule)
     fig, axes = plt.subplots(1, len(AXES), figsize=(4 * len(AXES), 3.2), squeeze=False)
     for i, ax in enumerate(AXES):
         a = axes[0, i]
