@@ -39,6 +39,15 @@ from ._report import (
 )
 from ._rows import DatasetRun, estimate_dataset, estimate_rows, summarize
 from ._schema import COLUMNS, Column, describe, schema_markdown, undescribed, write_results
+from ._template import (
+    TEMPLATE_AXIS_TOLERANCE_DEG,
+    TEMPLATE_BANDS,
+    THESIS_PAIRS,
+    method_pairs,
+    template_geometry,
+    template_rows,
+    template_score,
+)
 from ._truth import apply_rules, resolve_rules, with_rules
 
 __all__ = [
@@ -47,7 +56,10 @@ __all__ = [
     "DEFAULT_BANDS",
     "JOURNAL_BY_INCLINATION_MM",
     "JOURNAL_PER_POSITION",
+    "TEMPLATE_AXIS_TOLERANCE_DEG",
+    "TEMPLATE_BANDS",
     "THESIS_GREENHOUSE",
+    "THESIS_PAIRS",
     "THESIS_UP_TO_30_PCT",
     "Column",
     "DatasetRun",
@@ -66,6 +78,7 @@ __all__ = [
     "image_errors",
     "inclination_deg",
     "largest_differences",
+    "method_pairs",
     "per_measurement_frequency",
     "per_position_counts",
     "platform_point",
@@ -77,6 +90,9 @@ __all__ = [
     "summarize",
     "table_3_2",
     "table_3_3",
+    "template_geometry",
+    "template_rows",
+    "template_score",
     "thesis_table",
     "to_markdown",
     "undescribed",
