@@ -9,6 +9,7 @@ defaults:
   - evaluation: default
   - posterior: none
   - rig: ideal
+  - pipeline: prototype2   # prototype1: Prototype I's estimator (thesis §3.2.2)
   - _self_
 
 seed: 0

@@ -1,5 +1,6 @@
 # pepperjax simulate SCENARIO out_dir=DIR seed=S n_fruits=K [angles_deg=[...]]
 #   SCENARIO: angle_test (10 lab fruits x 7 x 7 platform poses) | greenhouse (occluded scenes)
+#             | prototype1 (Prototype I: the lab cylinder at Table 3-1's angles, two-fruit scenes)
 defaults:
   - base_simulate      # the typed schema (pepperjax.config.schema.SimulateConf)
   - scenario: angle_test

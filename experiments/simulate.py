@@ -26,6 +26,10 @@ def run(cfg: Any) -> dict[str, Any]:
     name = kw.pop("scenario")
     out_dir = Path(kw.pop("out_dir")).expanduser()
     fn = scenes.angle_test if name == "angle_test" else scenes.greenhouse
+    if name == "prototype1":  # Prototype I's tests (thesis §3.2.3)
+        from pepperjax.sim import prototype1
+
+        fn = prototype1.write_dataset
     summary = fn(out_dir, **kw)
     summary["scenario"] = name
     summary["settings"] = {k: (v.name if hasattr(v, "accuracy_near_mm") else v)

@@ -30,6 +30,15 @@ def run(cfg: Any) -> dict[str, Any]:
     """Hydra task of ``pepperjax tables``."""
     t0 = time.perf_counter()
     plain = to_plain(cfg)
+    scenario = (plain.get("scenario") or {}).get("name", "angle_test")
+    if scenario == "prototype1":  # Table 3-1, Fig. 3-6/3-7, DBSCAN timing
+        from pepperjax import prototype1_study
+
+        return prototype1_study.run(prototype1_study.settings_from_config(plain), Path.cwd())
+    if scenario != "angle_test":
+        from pepperjax import ConfigError
+
+        raise ConfigError("scenario", scenario, "expected prototype1 (or none: the angle test)")
     res = run_estimates(plain)
     pcfg = pipeline_config(plain)
     # truth and cutting-point rules: configured, else the rig profile's (ideal: exact + axis)

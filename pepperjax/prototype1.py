@@ -69,6 +69,7 @@ __all__ = [
     "mean_abs_error_per_angle",
     "model_samples",
     "points_of",
+    "run_configured",
     "table_3_1",
     "table_angles",
     "thesis_table_3_1",
@@ -641,8 +642,9 @@ def estimate_dataset(
 ) -> Any:
     """Every measurement of a dataset through Prototype I: a
     :class:`pepperjax.evaluation.DatasetRun` (rows in the results schema; no platform frame, so
-    the ``P``-frame columns are NaN and ``err3d_m_mm`` is the cutting point's error in M).
-    An unreadable file gets a row with status ``unreadable``."""
+    the ``P``-frame columns are NaN and ``err3d_m_mm`` is the cutting point's error in M; the
+    set angles are in the measurements' metadata). An unreadable file gets a row with status
+    ``unreadable``."""
     from .evaluation import DatasetRun, estimate_rows
     from .pipeline import PoseEstimate
 
@@ -660,10 +662,6 @@ def estimate_dataset(
         if progress is not None:
             progress.update(1)
     rows = estimate_rows(estimates, infos, to_platform=None)
-    for col, key in (("set_roll_deg", "set_roll_deg"), ("set_pitch_deg", "set_pitch_deg"),
-                     ("repeat", "repeat"), ("scenario", "scenario"), ("rig", "rig")):  # fmt: skip
-        rows[col] = [(infos[i].metadata or {}).get(key) if i in infos else None
-                     for i in rows["measurement_id"]]  # fmt: skip
     return DatasetRun(rows, estimates, infos)
 
 
@@ -681,3 +679,28 @@ class _Light(NamedTuple):
     def of(cls, m: Any) -> _Light:
         return cls(m.id, dict(m.metadata), m.truth, m.image_height_mm, m.camera,
                    m.camera_from_lidar)  # fmt: skip
+
+
+def run_configured(cfg: Any, *, keep_measurements: bool = False) -> Any:
+    """``pepperjax estimate pipeline=prototype1``: the configured dataset (a plain mapping of the
+    composed config: ``dataset``, ``rig``, ``pipeline``, ``progress``) through
+    :func:`estimate_dataset`; the dataset is normally one written by
+    ``pepperjax simulate prototype1`` (``dataset.path``)."""
+    import logging
+
+    from .config import open_measurements
+
+    cfgs = config_from_mapping(cfg.get("pipeline"))  # config errors before any measurement
+    ds, ids = open_measurements(cfg["dataset"], log=logging.getLogger("pepperjax.estimate").info,
+                                rig=cfg.get("rig"))  # fmt: skip
+    bar = None
+    if cfg.get("progress", True) and ids:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(ids), desc="prototype1", unit="meas")
+    try:
+        return estimate_dataset(ds, cfgs, ids=ids, progress=bar,
+                                keep_measurements=keep_measurements)  # fmt: skip
+    finally:
+        if bar is not None:
+            bar.close()

@@ -37,7 +37,16 @@ import pandas as pd
 from . import prototype1 as p1
 from ._errors import InputError
 
-__all__ = ["StudySettings", "lab_dataset", "lab_report", "lab_rows", "run", "settings_from_mapping"]
+__all__ = [
+    "StudySettings",
+    "lab_dataset",
+    "lab_report",
+    "lab_rows",
+    "run",
+    "settings_from_config",
+    "settings_from_mapping",
+    "with_metadata",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,6 +114,27 @@ def settings_from_mapping(values: Mapping[str, Any] | None) -> StudySettings:
     return StudySettings(**flat)
 
 
+def settings_from_config(cfg: Mapping[str, Any]) -> StudySettings:
+    """:class:`StudySettings` of ``pepperjax tables scenario=prototype1`` (a plain mapping of the
+    composed config): its ``prototype1`` section, ``dataset.path`` / ``dataset.cache_dir``,
+    ``evaluation.figures`` and ``progress``. A wrong value raises
+    :class:`~pepperjax.ConfigError` naming the key."""
+    from ._errors import ConfigError
+
+    ds = dict(cfg.get("dataset") or {})
+    values = dict(cfg.get("prototype1") or {})
+    values.setdefault("dataset_path", ds.get("path"))
+    if ds.get("cache_dir"):
+        values.setdefault("cache_dir", str(ds["cache_dir"]))
+    values.setdefault("figures", bool((cfg.get("evaluation") or {}).get("figures", True)))
+    values.setdefault("progress", bool(cfg.get("progress", True)))
+    try:
+        return settings_from_mapping(values)
+    except (InputError, TypeError) as exc:
+        key = f"prototype1.{getattr(exc, 'field', '')}"
+        raise ConfigError(key, getattr(exc, "value", None), getattr(exc, "why", str(exc))) from None
+
+
 def lab_dataset(rig: str, s: StudySettings, *, log: Callable[[str], Any] = print) -> Path:
     """The cached ``prototype1`` dataset of rig profile ``rig`` (written on first use)."""
     from .sim import prototype1 as s1
@@ -121,9 +151,23 @@ def lab_dataset(rig: str, s: StudySettings, *, log: Callable[[str], Any] = print
     return path
 
 
+_META = ("scenario", "rig", "set_roll_deg", "set_pitch_deg", "repeat", "fruit")
+
+
+def with_metadata(run: Any) -> pd.DataFrame:
+    """The rows of a :class:`~pepperjax.evaluation.DatasetRun` of
+    :func:`pepperjax.prototype1.estimate_dataset` with the scenario's metadata columns
+    (``scenario, rig, set_roll_deg, set_pitch_deg, repeat, fruit``)."""
+    rows = run.rows.copy()
+    for key in _META:
+        rows[key] = [(getattr(run.measurements.get(i), "metadata", None) or {}).get(key)
+                     for i in rows["measurement_id"]]  # fmt: skip
+    return rows
+
+
 def lab_rows(rows: pd.DataFrame) -> pd.DataFrame:
-    """Table 3-1 rows (set, calculated, error = set - calculated) of the lab measurements of a
-    results table of :func:`pepperjax.prototype1.estimate_dataset`."""
+    """Table 3-1 rows (set, calculated, error = set - calculated) of the lab measurements of
+    :func:`with_metadata`'s rows."""
     lab = rows[rows["scenario"] == "prototype1_lab"]
     out = [
         p1.lab_row(r.set_roll_deg, r.set_pitch_deg, r.roll_deg, r.pitch_deg, rig=r.rig,
@@ -207,7 +251,8 @@ def lab_report(by_source: dict[str, pd.DataFrame], tol: float) -> tuple[str, dic
 def _greenhouse(run: Any, rig: str, s: StudySettings, out: Path) -> tuple[str, pd.DataFrame]:
     from .sim import prototype1 as s1
 
-    rows = run.rows[run.rows["scenario"] == "prototype1_greenhouse"]
+    rows = with_metadata(run)
+    rows = rows[rows["scenario"] == "prototype1_greenhouse"]
     recs = []
     for r in rows.itertuples():
         est = next(e for e in run.estimates if e.measurement_id == r.measurement_id)
@@ -254,8 +299,8 @@ def _fit_figures(run: Any, out: Path, rig: str) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = run.rows[run.rows["scenario"] == "prototype1_greenhouse"]
-    ids = list(rows.measurement_id)[:2]
+    rows = with_metadata(run)
+    ids = list(rows[rows["scenario"] == "prototype1_greenhouse"].measurement_id)[:2]
     if not ids:
         return []
     cfg = p1.GREENHOUSE_MODEL
@@ -289,8 +334,10 @@ def _fit_figures(run: Any, out: Path, rig: str) -> list[str]:
             ax.scatter(*c.T, s=3, c="tab:red", label="fruit clusters" if i == 0 else None)
             ax.scatter(*f.T, s=1, c="tab:blue", alpha=0.5, label="fitted model" if i == 0 else None)
         ax.view_init(elev=elev, azim=azim)
+        if elev == 0:
+            ax.set_xticks([])  # the depth axis, seen end-on
         ax.set(xlabel="x [mm]", ylabel="y [mm]", zlabel="z [mm]",
-               title=f"Greenhouse scene, {rig} rig: point clouds and fits, {title}")  # fmt: skip
+               title=f"Greenhouse scene ({rig}): point clouds and fits, {title}")  # fmt: skip
         ax.set_aspect("equal")
         ax.legend(loc="upper left", fontsize=8)
         fig.tight_layout()
@@ -355,8 +402,9 @@ def run(s: StudySettings, out_dir: str | Path, *, log: Callable[[str], Any] = pr
         for reg in s.registrations:
             cfgs = p1.config_from_mapping({"registration": reg})
             res = p1.estimate_dataset(ds, cfgs, progress=bar, keep_measurements=True)
-            rig_name = str(res.rows["rig"].dropna().iloc[0]) if len(res.rows) else rig
-            lab = lab_rows(res.rows)
+            rows = with_metadata(res)
+            rig_name = str(rows["rig"].dropna().iloc[0]) if rows["rig"].notna().any() else rig
+            lab = lab_rows(rows)
             key = f"{rig_name} ({reg})"
             if len(lab):
                 all_lab.append(lab)

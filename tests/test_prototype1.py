@@ -205,7 +205,7 @@ def test_scenario_in_the_dataset_format_through_the_pipeline(tmp_path):
     got = p1.table_angles(row.roll_deg, row.pitch_deg)
     np.testing.assert_allclose(got, [75.0, 75.0], atol=2.0)  # UG01 noise on the ideal rig
     assert row.err3d_m_mm < 10.0
-    lab = study.lab_rows(run.rows)
+    lab = study.lab_rows(study.with_metadata(run))
     assert tuple(lab.columns[3:9]) == p1.TABLE_3_1_COLUMNS
 
 
@@ -214,7 +214,8 @@ def test_greenhouse_scene_fits_both_fruits(tmp_path):
     s1.write_dataset(tmp_path, seed=0, repeats=1, rig="ideal", angles_deg=(90.0,),
                      n_greenhouse=1)  # fmt: skip
     run = p1.estimate_dataset(io.open_dataset(tmp_path), keep_measurements=True)
-    gh = run.rows[run.rows.scenario == "prototype1_greenhouse"]
+    rows = study.with_metadata(run)
+    gh = rows[rows.scenario == "prototype1_greenhouse"]
     assert len(gh) == 2 and set(gh.status) == {"ok"}
     for r in gh.itertuples():
         truth = run.measurements[r.measurement_id].truth.extra

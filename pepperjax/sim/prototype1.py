@@ -63,6 +63,7 @@ __all__ = [
     "lab_measurement",
     "lab_study",
     "lab_test",
+    "simulate_settings",
     "to_measurement",
     "write_dataset",
 ]
@@ -647,5 +648,52 @@ def write_dataset(
             n_ok += 1
         except Exception as e:  # one bad measurement never kills the run
             failed.append(dict(id=mid, status=f"error: {type(e).__name__}: {e}"))
+    size = sum(p.stat().st_size for p in out.glob("*.mcap"))
     return dict(out_dir=str(out), n_written=n_ok, n_failed=len(failed), failed=failed,
-                seconds=round(time.perf_counter() - t0, 2))  # fmt: skip
+                bytes=int(size), seconds=round(time.perf_counter() - t0, 2))  # fmt: skip
+
+
+def simulate_settings(cfg: Any) -> dict[str, Any]:
+    """``pepperjax simulate prototype1``: checked keyword arguments of :func:`write_dataset`
+    from a plain mapping of the composed ``simulate`` config (``seed``, ``n_fruits`` =
+    greenhouse scenes, ``progress``; ``scenario.repeats``, ``scenario.set_angles_deg``,
+    ``scenario.rig``, ``scenario.n_fruits``), plus ``scenario`` and ``out_dir``. A wrong value
+    raises :class:`~pepperjax.ConfigError` naming the key."""
+    from .._errors import ConfigError
+
+    scen = dict(cfg.get("scenario") or {})
+    out_dir = cfg.get("out_dir")
+    if not isinstance(out_dir, str) or not out_dir or out_dir == "???":
+        raise ConfigError("out_dir", out_dir, "expected a folder path")
+
+    def integer(key, v, lo):
+        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+            raise ConfigError(key, v, f"expected an integer >= {lo}")
+        return v
+
+    n, key = cfg.get("n_fruits"), "n_fruits"
+    if n is None:
+        n, key = scen.get("n_fruits", 1), "scenario.n_fruits"
+    rig = scen.get("rig") or "thesis"
+    if rig not in RIGS:
+        raise ConfigError("scenario.rig", rig, f"expected one of {sorted(RIGS)}")
+    if scen.get("lidar", URG04LX_UG01.name) != URG04LX_UG01.name:
+        raise ConfigError("scenario.lidar", scen.get("lidar"), "Prototype I had the URG-04LX-UG01")
+    angles = scen.get("set_angles_deg") or list(SET_ANGLES_DEG)
+    try:
+        angles = tuple(float(a) for a in angles)
+    except (TypeError, ValueError):
+        raise ConfigError("scenario.set_angles_deg", angles, "expected numbers") from None
+    if not all(0.0 <= a <= 180.0 for a in angles):
+        raise ConfigError("scenario.set_angles_deg", angles, "expected angles in [0, 180] deg")
+    repeats = scen.get("repeats")
+    return dict(
+        scenario="prototype1",
+        out_dir=out_dir,
+        seed=integer("seed", cfg.get("seed", 0), 0),
+        repeats=integer("scenario.repeats", 5 if repeats is None else repeats, 1),
+        rig=rig,
+        angles_deg=angles,
+        n_greenhouse=integer(key, n, 0),
+        progress=bool(cfg.get("progress", True)),
+    )
