@@ -241,3 +241,27 @@ def test_study_writes_table_3_1_and_the_greenhouse_fits(tmp_path):
     timing = pd.read_csv(tmp_path / "dbscan_timing.csv")
     assert list(timing.thesis_s) == [654.83, 4.61, 4.61]
     assert (tmp_path / "fig_3_6_front.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_commands_simulate_estimate_and_tables_on_a_tiny_dataset(tmp_path):
+    from pepperjax_apps import cli
+
+    data = tmp_path / "data"
+    sim = ["simulate", "prototype1", f"out_dir={data}", "scenario.repeats=1",
+           "scenario.set_angles_deg=[60]", "n_fruits=0", "progress=false"]  # fmt: skip
+    assert cli.main(sim) == 0
+    est = ["estimate", "pipeline=prototype1", f"dataset.path={data}",
+           f"hydra.run.dir={tmp_path / 'est'}", "progress=false"]  # fmt: skip
+    assert cli.main(est) == 0
+    rows = pd.read_parquet(tmp_path / "est" / "results.parquet")
+    assert list(rows.method) == ["prototype1-icp"] and list(rows.status) == ["ok"]
+    assert rows.err3d_m_mm.iloc[0] < 15.0  # the thesis-like rig (the scenario's default)
+    out = tmp_path / "tab"
+    tab = ["tables", "scenario=prototype1", f"dataset.path={data}", f"hydra.run.dir={out}",
+           "+prototype1.timing=false", "progress=false"]  # fmt: skip
+    assert cli.main(tab) == 0
+    table = pd.read_csv(out / "table_3_1.csv")
+    assert tuple(table.columns) == ("source", "table", *p1.TABLE_3_1_COLUMNS)
+    assert set(table.source) == {"thesis", "thesis (icp)"} and len(table) == 9 + 1
+    assert cli.main(["simulate", "prototype1", f"out_dir={data}", "scenario.rig=nope"]) != 0
