@@ -96,7 +96,7 @@ def _jax_runner(register, method, X, Y, mask, w, opts):
     import jax
 
     if "stride" in opts:
-        from pepperjax.cpd._multires import register_coarse_to_fine as register
+        from pepperjax.cpd import register_coarse_to_fine as register
 
     Xf, Yf = X.astype(np.float32), Y.astype(np.float32)
 

@@ -64,7 +64,7 @@ def _accuracy(a) -> None:
     import os
 
     from pepperjax import cpd, pipeline
-    from pepperjax.cpd._multires import register_coarse_to_fine
+    from pepperjax.cpd import register_coarse_to_fine
     from pepperjax.evaluation import estimate_dataset
 
     ds = _dataset(a.data)

@@ -26,9 +26,15 @@ __all__ = ["run"]
 def run(cfg: Any) -> dict[str, Any]:
     """Hydra task of ``pepperjax posterior``."""
     from pepperjax import pipeline
-    from pepperjax.config import open_measurements, pipeline_config, to_plain
-    from pepperjax.posterior import Laplace, PosteriorSettings, figures, needs_touch_check
-    from pepperjax.posterior._decision import platform_of, posterior_of
+    from pepperjax.config import open_measurements, pipeline_config, posterior_settings, to_plain
+    from pepperjax.posterior import (
+        Laplace,
+        PosteriorSettings,
+        figures,
+        needs_touch_check,
+        platform_of,
+        posterior_of,
+    )
 
     plain = to_plain(cfg)
     ds, ids = open_measurements(plain["dataset"], log=log.info, rig=plain.get("rig"))
@@ -41,9 +47,9 @@ def run(cfg: Any) -> dict[str, Any]:
     if not est.fitted:
         print(f"{mid}: no cutting point ({est.status}: {est.reason})")
         return {"id": mid, "status": str(est.status)}
-    settings = PosteriorSettings.from_config(plain["posterior"])
-    if settings.method is None:
-        settings = dataclasses.replace(settings, method=Laplace())
+    settings = posterior_settings(plain["posterior"])
+    if settings is None or settings.method is None:
+        settings = dataclasses.replace(settings or PosteriorSettings(), method=Laplace())
     post = posterior_of(est, settings, platform=platform_of(m), model=pcfg.model)
     here = Path.cwd()
     print(f"measurement {mid} ({method} CPD)")

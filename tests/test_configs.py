@@ -196,3 +196,21 @@ def test_a_custom_strategy_runs_through_the_pipeline(tiny_angle_test):
     assert abs(est.cutting_point - ref.cutting_point).max() < 1e-3
     with pytest.raises(Exception, match="rigid_renamed"):
         pipeline.estimate_batch([m], base, ["rigid_renamed"])
+
+
+def test_posterior_method_as_a_target_node():
+    from pepperjax.config import posterior_settings
+    from pepperjax.posterior import Emcee, Laplace
+
+    section = to_plain(_compose("estimate", ["posterior=laplace"]))["posterior"]
+    by_name = posterior_settings(section)
+    assert isinstance(by_name.method, Laplace)
+    node = {"_target_": "pepperjax.posterior.Emcee", "n_walkers": 16, "n_steps": 600, "burn": 100}
+    built = posterior_settings({**section, "method": node})
+    assert isinstance(built.method, Emcee) and built.method.n_walkers == 16
+    assert built.discrepancy_for("rigid") == by_name.discrepancy_for("rigid")  # the rest as given
+    with pytest.raises(ConfigError, match=r"posterior\.method"):
+        posterior_settings({**section, "method": {"_target_": "pepperjax.cpd.Rigid"}})
+    with pytest.raises(ConfigError, match=r"posterior\.method\.n_steps"):  # the strategy's check
+        posterior_settings({**section, "method": {**node, "n_steps": 50}})
+    assert posterior_settings(None) is None

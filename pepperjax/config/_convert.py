@@ -4,7 +4,8 @@ The apps hand over ``OmegaConf.to_container(cfg, resolve=True)``, a plain nested
 ``DictConfig`` works too (it is a mapping), but nothing here depends on it. Types and known keys
 were checked by Hydra against :mod:`pepperjax.config.schema` when the config was composed; ranges
 are checked here, each with a :class:`pepperjax.ConfigError` naming the key. ``_target_`` nodes
-(the fruit model, the CPD strategies) are built by ``hydra.utils.instantiate``.
+(the fruit model, the CPD strategies, the posterior method) are built by
+``hydra.utils.instantiate``.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ __all__ = [
     "instantiate",
     "methods_of",
     "pipeline_config",
+    "posterior_settings",
     "to_plain",
     "vision_params",
 ]
@@ -67,8 +69,12 @@ def instantiate(node: Mapping[str, Any], where: str, **kwargs: Any) -> Any:
         raise ConfigError(f"{where}._target_", None, "missing")
     try:
         return _instantiate(dict(node), **kwargs)
-    except InstantiationException as exc:
-        raise ConfigError(where, node["_target_"], str(exc).splitlines()[0]) from None
+    except InstantiationException as exc:  # say why: the target's own error when it raised one
+        cause = exc.__cause__
+        if isinstance(cause, InputError):
+            raise ConfigError(f"{where}.{cause.field}", cause.value, cause.why) from None
+        why = str(cause) if cause is not None else str(exc).splitlines()[0]
+        raise ConfigError(where, node["_target_"], why) from None
 
 
 def cpd_strategies(section: Mapping[str, Any]) -> tuple[Any, ...]:
@@ -90,6 +96,38 @@ def cpd_strategies(section: Mapping[str, Any]) -> tuple[Any, ...]:
             raise ConfigError(f"cpd.strategies.{name}", s.name, f"the M-step is named {s.name!r}")
         out.append(s)
     return tuple(out)
+
+
+def posterior_settings(section: Mapping[str, Any] | None) -> Any:
+    """The :class:`pepperjax.posterior.PosteriorSettings` of a ``posterior`` section, or None
+    without one. ``method`` is a ``_target_`` node building the strategy (``{_target_:
+    pepperjax.posterior.Laplace, max_steps: 256}``) or a name (``laplace``, ``emcee``, ``none``,
+    with the strategy's fields under that key); the other keys are read by
+    :meth:`PosteriorSettings.from_config`."""
+    import dataclasses
+
+    from ..posterior import Emcee, Laplace, PosteriorSettings
+
+    if not section:
+        return None
+    c = dict(section)
+    node = c.get("method")
+    if not isinstance(node, Mapping):
+        return _posterior_from_config(PosteriorSettings, c)
+    method = instantiate(node, "posterior.method")
+    if not isinstance(method, Laplace | Emcee):
+        raise ConfigError("posterior.method", node.get("_target_"),
+                          "expected pepperjax.posterior.Laplace or Emcee")  # fmt: skip
+    settings = _posterior_from_config(PosteriorSettings, {**c, "method": "none"})
+    return dataclasses.replace(settings, method=method)
+
+
+def _posterior_from_config(cls: Any, c: dict[str, Any]) -> Any:
+    try:
+        return cls.from_config(c)
+    except InputError as exc:  # the library's check, named as the config key
+        key = exc.field if str(exc.field).startswith("posterior.") else f"posterior.{exc.field}"
+        raise ConfigError(key, exc.value, exc.why) from None
 
 
 def methods_of(cfg: Mapping[str, Any]) -> list[str]:
