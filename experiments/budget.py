@@ -44,23 +44,6 @@ def _dataset(section: Any, cache_dir: str, prof: profiles.RigProfile) -> Path:
     )
 
 
-def _figure(shares: pd.DataFrame, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(10, 0.35 * len(shares) + 1.5))
-    piv = shares.pivot(index="source", columns="method", values="removed")
-    piv.plot.barh(ax=ax)
-    ax.axvline(0.0, color="k", lw=0.8)
-    ax.set_xlabel("mean total error removed by turning the source off [mm]")
-    ax.set_title("Error budget: the full profile minus each source")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def run(cfg: Any) -> dict[str, Any]:
     """Hydra task of ``pepperjax budget``."""
     out = Path.cwd()
@@ -95,7 +78,8 @@ def run(cfg: Any) -> dict[str, Any]:
             recs.append(s)
     shares = pd.concat(recs, ignore_index=True)
     shares.to_csv(out / "budget_shares.csv", index=False, float_format="%.2f")
-    _figure(shares.assign(source=shares["kind"] + ": " + shares["source"]), out / "fig_budget.png")
+    labelled = shares.assign(source=shares["kind"] + ": " + shares["source"])
+    budget.budget_figure(labelled, out / "fig_budget.png")
     report = "\n\n".join(f"## {k}\n\n{evaluation.to_markdown(t)}" for k, t in tables)
     (out / "budget.md").write_text(report + "\n")
     print(report)

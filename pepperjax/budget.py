@@ -17,6 +17,7 @@ and the Table 3-3 shares (total under 25/20/15 mm) per method. :func:`shares` tu
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,6 +28,7 @@ from . import rigfit
 __all__ = [
     "POSTHOC_SOURCES",
     "SIM_SOURCES",
+    "budget_figure",
     "posthoc_budget",
     "shares",
     "simulated_budget",
@@ -143,3 +145,23 @@ def shares(budget: pd.DataFrame, column: str = "aff_total_mean") -> pd.DataFrame
     pos = out["removed"].clip(lower=0.0)
     out["share_pct"] = 100.0 * pos / pos.sum() if pos.sum() > 0 else np.nan
     return out
+
+
+def budget_figure(shares: pd.DataFrame, path: str | Path) -> Path:
+    """Horizontal bars of each source's effect on the mean total error when it is removed from
+    the full profile (``shares`` rows ``source, method, removed``), one bar per method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(10, 0.35 * len(shares) + 1.5))
+    piv = shares.pivot(index="source", columns="method", values="removed")
+    piv.plot.barh(ax=ax)
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("mean total error removed by turning the source off [mm]")
+    ax.set_title("Error budget: the full profile minus each source")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
