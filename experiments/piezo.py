@@ -156,20 +156,12 @@ def _stability(cfg: Any) -> dict:
     if n_runs < 1 or n_pk < 200:
         raise ConfigError("piezo_task.n_packets", n_pk, "need n_runs >= 1 and >= 200 packets")
 
-    def timeline(key, spec):
-        tls = []
-        for c in cands:
-            for r in range(n_runs):
-                tl = sp.free_timeline(n_pk, drive_hz=c, period_s=period)
-                tls.append(tl._replace(trial=np.full(n_pk, r, np.int32)))
-        return sp.concat(*tls)
-
     source = cfg.source
     if source == "sim":
         # every run is a fresh switch-on of the sensor: its own gain, drift and noise
         spec = piezo_spec(to_plain(cfg.get("sensor")))
         key = jax.random.key(cfg.seed)
-        tl = timeline(key, spec)
+        tl = sp.stability_session(cands, n_runs=n_runs, n_packets=n_pk, period_s=period)
         runs = []
         lvl = cfg.level
         for i in range(len(cands) * n_runs):
@@ -228,21 +220,10 @@ def _detect(cfg: Any) -> dict:
     thresholds = np.unique(np.concatenate([np.asarray(th, dtype=float), report]))
 
     def timeline(key, spec):
-        k1, k2 = jax.random.split(key)
-        parts = [
-            sp.touch_trials(n_stems, "stem", key=k1, spec=spec, drive_hz=drive, period_s=period)
-        ]
-        if n_leaves:
-            parts.append(
-                sp.touch_trials(
-                    n_leaves, "leaf", key=k2, spec=spec, drive_hz=drive, period_s=period
-                )
-            )
-        n_move = round(minutes * 60.0 / period)
-        if n_move:
-            mv = sp.free_timeline(n_move, drive_hz=drive, moving=True, period_s=period)
-            parts.append(mv._replace(recalibrate=np.arange(n_move) == 0))
-        return sp.concat(*parts)
+        return sp.detection_session(
+            key=key, spec=spec, n_stems=n_stems, n_leaves=n_leaves,
+            movement_minutes=minutes, drive_hz=drive, period_s=period,
+        )  # fmt: skip
 
     t0 = time.perf_counter()
     pk, meta = _load_packets(cfg, timeline)

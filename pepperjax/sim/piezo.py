@@ -23,6 +23,7 @@ NumPy (the experiment's script); the signal maths is JAX.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import equinox as eqx
@@ -52,11 +53,13 @@ __all__ = [
     "Timeline",
     "concat",
     "contact_load",
+    "detection_session",
     "free_timeline",
     "packet_amplitudes",
     "peak_amplitude_bins",
     "simulate_energies",
     "simulate_packets",
+    "stability_session",
     "sweep_timeline",
     "touch_trials",
 ]
@@ -429,3 +432,43 @@ def simulate_energies(
     sig = (n - 1) * amp**2 / 2.0
     z1, z2 = jax.random.normal(k_e, (2, amp.shape[0]))
     return sig + (n - 1) * s2 + jnp.sqrt(4.0 * s2 * sig) * z1 + jnp.sqrt(2.0 * n) * s2 * z2
+
+
+def stability_session(
+    candidates_hz: Sequence[float], *, n_runs: int, n_packets: int, period_s: float = 0.013
+) -> Timeline:
+    """The stability test of Fig. 4-24: ``n_runs`` runs of ``n_packets`` free packets at each
+    candidate drive frequency, one after the other (run ``r`` of candidate ``c`` is the slice
+    ``[(c * n_runs + r) * n_packets, ... + n_packets)``; ``trial`` numbers the runs)."""
+    tls = []
+    for c in candidates_hz:
+        for r in range(int(n_runs)):
+            tl = free_timeline(n_packets, drive_hz=float(c), period_s=period_s)
+            tls.append(tl._replace(trial=np.full(int(n_packets), r, np.int32)))
+    return concat(*tls)
+
+
+def detection_session(
+    *,
+    key: PRNGKeyArray,
+    spec: PiezoSpec,
+    n_stems: int,
+    n_leaves: int = 0,
+    movement_minutes: float = 0.0,
+    drive_hz: float = 71e3,
+    period_s: float = 0.013,
+) -> Timeline:
+    """The detector's field test (§4.4.5): ``n_stems`` stem touches, ``n_leaves`` leaf touches
+    and ``movement_minutes`` of the manipulator moving without contact (recalibrated once at its
+    start), in that order."""
+    k1, k2 = jax.random.split(key)
+    parts = [touch_trials(n_stems, "stem", key=k1, spec=spec, drive_hz=drive_hz, period_s=period_s)]
+    if n_leaves:
+        parts.append(
+            touch_trials(n_leaves, "leaf", key=k2, spec=spec, drive_hz=drive_hz, period_s=period_s)
+        )
+    n_move = round(movement_minutes * 60.0 / period_s)
+    if n_move:
+        mv = free_timeline(n_move, drive_hz=drive_hz, moving=True, period_s=period_s)
+        parts.append(mv._replace(recalibrate=np.arange(n_move) == 0))
+    return concat(*parts)
