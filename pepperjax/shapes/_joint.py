@@ -1,0 +1,271 @@
+r"""Shape and pose fitted together: a robust least-squares fit of the surface distance.
+
+Started from a CPD registration of the prior-mean model (``X ~ s R0 Y + t0``), the fit solves
+
+.. math::
+
+    \min_{\omega, t, z} \; \sum_n w^2 \rho_c\big(d(R^T (x_n - t); z)\big)
+        + \sum_k \Big(\frac{z_k - \mu_k}{\sigma_k}\Big)^2,
+    \qquad R = R_0 \exp[\omega]_\times,
+
+with ``d`` the signed tangent-plane distance of :meth:`Superellipsoid.signed_distance`, the
+Cauchy loss ``rho_c(d) = c^2 log(1 + d^2 / c^2)`` (written as a residual
+``c u sqrt(log(1 + u^2) / u^2)``, ``u = d / c``, smooth at 0), the data weight
+``w = sqrt(n_eff / n_valid) / noise_mm`` (neighbouring grid points are not independent: the
+data count as ``n_eff`` independent points of standard deviation ``noise_mm``) and a Gaussian
+prior on the shape coordinates ``z`` (:class:`ShapePrior`). The start is CPD's rotation and
+translation with the prior-mean shape scaled by CPD's scale (for an affine fit, the polar factor
+of ``B`` and ``cbrt |det B|``). Solver: optimistix Levenberg-Marquardt; derivatives of the
+solution (e.g. of the cutting point with respect to the points) by the implicit function theorem
+(optimistix's ``ImplicitAdjoint``), so the fit is differentiable end to end.
+
+The fitted model lives in its own frame F; the returned transform is a rigid motion (``s = 1``),
+so :func:`pepperjax.stem.cutting_point` of ``(transform, model)`` is ``R top + t + delta R z``.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from jaxtyping import Array, ArrayLike, Bool, Float
+
+from .._errors import InputError
+from ..geometry import Transform, polar_rotation, rodrigues_to_matrix
+from ._superellipsoid import Superellipsoid
+
+__all__ = ["JointFit", "ShapePrior", "fit_shape_pose", "shape_coords", "shape_from_coords"]
+
+_E_LO, _E_HI = 0.1, 2.0  # exponent range (open)
+_TAPER_MAX = 0.9
+
+
+def shape_coords(model: Superellipsoid) -> Float[Array, " 6"]:
+    """Unbounded coordinates ``z`` of a shape: ``log a, log b, log length, logit e1, logit e2,
+    atanh taper`` (exponents mapped from ``(0.1, 2)``, taper from ``(-0.9, 0.9)``)."""
+
+    def logit(e):
+        s = (e - _E_LO) / (_E_HI - _E_LO)
+        return jnp.log(s) - jnp.log1p(-s)
+
+    return jnp.stack(
+        [
+            jnp.log(model.a),
+            jnp.log(model.b),
+            jnp.log(model.length),
+            logit(model.e1),
+            logit(model.e2),
+            jnp.arctanh(model.taper / _TAPER_MAX),
+        ]
+    )
+
+
+def shape_from_coords(z: Float[Array, " 6"]) -> Superellipsoid:
+    """Inverse of :func:`shape_coords` (values are not range-checked under ``jit``)."""
+    e1 = _E_LO + (_E_HI - _E_LO) * jax.nn.sigmoid(z[3])
+    e2 = _E_LO + (_E_HI - _E_LO) * jax.nn.sigmoid(z[4])
+    m = Superellipsoid.__new__(Superellipsoid)  # no concrete checks: z may be any real vector
+    for name, v in zip(
+        ("a", "b", "length", "e1", "e2", "taper"),
+        (jnp.exp(z[0]), jnp.exp(z[1]), jnp.exp(z[2]), e1, e2, _TAPER_MAX * jnp.tanh(z[5])),
+        strict=True,
+    ):
+        object.__setattr__(m, name, v)
+    return m
+
+
+class ShapePrior(eqx.Module):
+    """Independent Gaussian prior on the shape coordinates of :func:`shape_coords`.
+
+    Attributes
+    ----------
+    mean, sd : (6,)
+        Mean and standard deviation of ``log a, log b, log length, logit e1, logit e2,
+        atanh taper``.
+    """
+
+    mean: Float[Array, " 6"]
+    sd: Float[Array, " 6"]
+
+    @property
+    def model(self) -> Superellipsoid:
+        """The prior-mean shape."""
+        return shape_from_coords(self.mean)
+
+
+class JointFit(eqx.Module):
+    """Result of :func:`fit_shape_pose`.
+
+    Attributes
+    ----------
+    model : Superellipsoid
+        Fitted shape (frame F).
+    transform : Transform
+        Rigid motion F -> M (``s = 1``).
+    coords : (6,)
+        Fitted shape coordinates (:func:`shape_coords`).
+    loss : ()
+        Half the sum of squared residuals at the solution.
+    n_steps : ()
+        Levenberg-Marquardt steps taken (both stages).
+    converged : () bool
+        The solver stopped on its tolerances (not on ``max_steps``) with a finite solution.
+    """
+
+    model: Superellipsoid
+    transform: Transform
+    coords: Float[Array, " 6"]
+    loss: Float[Array, ""]
+    n_steps: Array
+    converged: Bool[Array, ""]
+
+
+def _cauchy_residual(d: Array, c: float) -> Array:
+    """Residual whose square is the Cauchy loss ``c^2 log(1 + d^2/c^2)`` (same sign as ``d``)."""
+    u = d / c
+    u2 = u * u
+    small = u2 < 1e-6
+    g = jnp.where(small, 1.0 - 0.25 * u2, jnp.sqrt(jnp.log1p(u2) / jnp.where(small, 1.0, u2)))
+    return c * u * g
+
+
+def _start(init: Transform) -> tuple[Array, Array, Array]:
+    """``(R0, t0, log scale)`` of a CPD transform (similarity or affine)."""
+    if init.kind == "similarity":
+        return init.R, init.t, jnp.log(init.s)
+    R0 = polar_rotation(init.A)
+    s = jnp.cbrt(jnp.abs(jnp.linalg.det(init.A)))
+    return R0, init.t, jnp.log(s)
+
+
+_T_UNIT = 10.0  # translation parameters in cm: comparable steps to the radians and logs
+
+
+def _residuals(theta: Array, args: tuple) -> tuple[Array, Array]:
+    X, R0, prior, w, c = args  # X: points relative to their centroid
+    R = R0 @ rodrigues_to_matrix(theta[:3])
+    t = _T_UNIT * theta[3:6]
+    model = shape_from_coords(theta[6:])
+    q = (X - t) @ R  # rows R^T (x - t)
+    d = jax.vmap(model._signed_one)(q)
+    return w * _cauchy_residual(d, c), (theta[6:] - prior.mean) / prior.sd
+
+
+_SCALE_DIRS = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)  # a common scale moves log a, log b, log L
+
+
+def _residuals_pose(theta: Array, args: tuple) -> tuple[Array, Array]:
+    """Stage 1: pose and one common scale of the start shape (``theta[6]``, a log scale)."""
+    X, R0, prior, w, c, z0 = args
+    z = z0 + theta[6] * jnp.asarray(_SCALE_DIRS, theta.dtype)
+    return _residuals(jnp.concatenate([theta[:6], z]), (X, R0, prior, w, c))
+
+
+def _spread(X: Array, mask: Array, k: int) -> tuple[Array, Array]:
+    """``k`` valid points evenly spread over the valid rows of ``X`` (repeats if fewer)."""
+    n_valid = jnp.sum(mask)
+    idx = jnp.nonzero(mask, size=X.shape[0], fill_value=0)[0]
+    pick = jnp.floor(jnp.arange(k) * jnp.maximum(n_valid, 1) / k).astype(idx.dtype)
+    return X[idx[pick]], n_valid
+
+
+@eqx.filter_jit
+def _fit(X, mask, init, prior, noise_mm, loss_scale_mm, n_eff, rtol, atol, max_steps, n_fit):
+    R0, t0, log_s = _start(init)
+    Xs, n_valid = _spread(X, mask, n_fit)
+    centre = jnp.mean(Xs, axis=0)
+    z0 = prior.mean + jnp.asarray(_SCALE_DIRS, X.dtype) * log_s
+    theta0 = jnp.concatenate(
+        [jnp.zeros(3, X.dtype), ((t0 - centre) / _T_UNIT).astype(X.dtype), z0.astype(X.dtype)]
+    )
+    w = jnp.sqrt(n_eff / n_fit) / noise_mm
+    args = (Xs - centre, R0, prior, w, loss_scale_mm)
+    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+    # stage 1: pose and scale with the prior's shape (the shape must not absorb a pose error
+    # of the start), stage 2: pose and shape
+    sol1 = optx.least_squares(
+        _residuals_pose, solver, jnp.concatenate([theta0[:6], jnp.zeros(1, X.dtype)]),
+        args=(*args, z0), max_steps=max_steps, throw=False,
+    )
+    theta1 = jnp.concatenate(
+        [sol1.value[:6], z0 + sol1.value[6] * jnp.asarray(_SCALE_DIRS, X.dtype)]
+    )
+    theta1 = jnp.where(jnp.all(jnp.isfinite(theta1)), theta1, theta0)
+    sol = optx.least_squares(
+        _residuals, solver, theta1, args=args, max_steps=max_steps, throw=False
+    )
+    theta = sol.value
+    R = R0 @ rodrigues_to_matrix(theta[:3])
+    T = Transform.similarity(R, jnp.ones((), X.dtype), _T_UNIT * theta[3:6] + centre)
+    data, pri = _residuals(theta, args)
+    loss = 0.5 * (jnp.sum(data**2) + jnp.sum(pri**2))
+    ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(theta)) & (n_valid > 0)
+    return JointFit(
+        model=shape_from_coords(theta[6:]),
+        transform=T,
+        coords=theta[6:],
+        loss=loss,
+        n_steps=sol1.stats["num_steps"] + sol.stats["num_steps"],
+        converged=ok,
+    )
+
+
+def fit_shape_pose(
+    X: Float[ArrayLike, "N 3"],
+    init: Transform,
+    prior: ShapePrior,
+    *,
+    x_mask: Bool[ArrayLike, " N"] | None = None,
+    noise_mm: float = 2.0,
+    loss_scale_mm: float = 3.0,
+    n_eff: float = 100.0,
+    rtol: float = 1e-4,
+    atol: float = 1e-4,
+    max_steps: int = 50,
+    n_fit: int = 512,
+) -> JointFit:
+    """Fit a superellipsoid's shape and pose to surface points (module docstring).
+
+    Parameters
+    ----------
+    X : (N, 3)
+        Surface points in frame M (mm), e.g. the gridded target of the pipeline.
+    init : Transform
+        CPD's fit of ``prior.model`` (similarity or affine), F -> M.
+    prior : ShapePrior
+        Shape prior (and, through its mean, the start shape).
+    x_mask : (N,) bool, optional
+        False marks padding.
+    noise_mm, loss_scale_mm, n_eff : float
+        Point noise, Cauchy scale ``c`` and effective number of independent points.
+    rtol, atol, max_steps
+        Levenberg-Marquardt tolerances and step limit (static).
+    n_fit : int
+        Points the fit uses (static): that many valid points evenly spread over ``X``'s rows.
+
+    Returns
+    -------
+    JointFit
+        Never raises on a bad fit: see ``converged``.
+    """
+    X = jnp.asarray(X)
+    if X.ndim != 2 or X.shape[-1] != 3:
+        raise InputError("X", X, "must have shape (N, 3)")
+    if not jnp.issubdtype(X.dtype, jnp.floating):
+        X = X.astype(jnp.float32)
+    mask = jnp.ones(X.shape[0], bool) if x_mask is None else jnp.asarray(x_mask, bool)
+    if mask.shape != X.shape[:1]:
+        raise InputError("x_mask", x_mask, f"expected shape ({X.shape[0]},)")
+    if not isinstance(init, Transform):
+        raise InputError("init", init, "expected a pepperjax.geometry.Transform")
+    for name, v in (("noise_mm", noise_mm), ("loss_scale_mm", loss_scale_mm), ("n_eff", n_eff)):
+        if not isinstance(v, jax.core.Tracer) and not (np.isfinite(v) and float(v) > 0):
+            raise InputError(name, v, "must be a positive finite number")
+    dt = X.dtype
+    prior = jax.tree.map(lambda a: jnp.asarray(a, dt), prior)
+    init = jax.tree.map(lambda a: jnp.asarray(a, dt), init)
+    return _fit(X, mask, init, prior, jnp.asarray(noise_mm, dt), float(loss_scale_mm),
+                jnp.asarray(n_eff, dt), float(rtol), float(atol), int(max_steps), int(n_fit))
+
