@@ -6,8 +6,10 @@ cfg -> :mod:`pepperjax.posterior.calibration` -> files. Training and held-out gr
 and affine CPD) and the Laplace model posterior; the per-fruit table is cached as parquet (keyed
 by the dataset and the settings), so a refit costs seconds. Writes into the Hydra run directory:
 ``coverage.md`` / ``coverage.csv`` (held-out coverage per CPD method and scenario), ``touch.csv``,
-``terms.yaml`` (the fitted discrepancy per CPD method and the touch-check threshold, in the form
-of ``configs/posterior/*.yaml``), ``reliability.png`` and ``cases.parquet``.
+``touch_curves.csv`` and ``touch_tradeoff.png`` (share sent vs misses caught for each ranking),
+``terms.yaml`` (the fitted discrepancy, touch-check rule and thresholds per CPD method, keyed by
+the rig profile ``calibration.rig``, in the form of ``configs/posterior/*.yaml``),
+``reliability.png`` and ``cases.parquet``.
 """
 
 from __future__ import annotations
@@ -55,17 +57,19 @@ def _table(path: Path, name: str, cfg: Any, c: Any, method: Any, cache: Path) ->
     return table
 
 
-def _datasets(split: Any, cache: Path) -> list[tuple[str, Path]]:
+def _datasets(split: Any, cache: Path, rig: str = "ideal") -> list[tuple[str, Path]]:
     from pepperjax.sim import scenes
 
     if split.get("paths"):
         return [(Path(str(p)).name, Path(str(p))) for p in split.paths]
     out = []
+    tag = "" if rig == "ideal" else f"-{rig}"
     for seed in split.seeds:
-        d = cache / f"greenhouse-seed{int(seed)}-n{int(split.n_fruits)}"
+        d = cache / f"greenhouse-seed{int(seed)}-n{int(split.n_fruits)}{tag}"
         if not (d / ".complete").exists():
-            log.info("simulating greenhouse seed %d into %s", seed, d)
-            scenes.greenhouse(d, seed=int(seed), n_fruits=int(split.n_fruits), progress=False)
+            log.info("simulating greenhouse seed %d (rig %s) into %s", seed, rig, d)
+            scenes.greenhouse(d, seed=int(seed), n_fruits=int(split.n_fruits), progress=False,
+                              rig=None if rig == "ideal" else rig)  # fmt: skip
             (d / ".complete").write_text("done\n")
         out.append((d.name, d))
     return out
@@ -80,28 +84,34 @@ def run(cfg: Any) -> dict[str, Any]:
 
     c = cfg.calibration
     cache = Path(str(c.cache_dir)).expanduser()
+    rig = str(c.get("rig", "ideal"))
     lap = Laplace(**to_plain(c.laplace))
     tables = {}
     for split in ("train", "test"):
-        parts = [_table(p, n, cfg, c, lap, cache) for n, p in _datasets(c[split], cache)]
+        parts = [_table(p, n, cfg, c, lap, cache) for n, p in _datasets(c[split], cache, rig)]
         tables[split] = pd.concat(parts, ignore_index=True)
+    touch = to_plain(c.touch)
     res = calibration.run_study(
         tables["train"], tables["test"], features=tuple(c.features), ridge=float(c.ridge),
         level=float(c.level), cost_miss=float(c.costs.miss), cost_check=float(c.costs.check),
-        radius=float(c.capture_radius_mm),
+        radius=float(c.capture_radius_mm), n_groups=int(c.n_groups), touch_rule=str(touch["rule"]),
+        miss_features=tuple(touch.get("features") or c.features), miss_c=float(touch["c"]),
     )  # fmt: skip
     here = Path.cwd()
     res.coverage.to_csv(here / "coverage.csv", index=False)
     res.touch.to_csv(here / "touch.csv", index=False)
+    res.curves.to_csv(here / "touch_curves.csv", index=False)
     report = [
-        f"train: {sorted(set(tables['train']['dataset']))} ({len(tables['train'])} rows); "
+        f"rig: {rig}; train: {sorted(set(tables['train']['dataset']))} "
+        f"({len(tables['train'])} rows); "
         f"held out: {sorted(set(tables['test']['dataset']))} ({len(tables['test'])} rows)",
         "", "## coverage (held out)", calibration.markdown(res.coverage),
         "", "## touch check (held out)", calibration.markdown(res.touch),
     ]  # fmt: skip
     if int(c.n_emcee) > 0:  # emcee on a spread of held-out fruits, under the Laplace-fitted terms
         sub = calibration.spread(tables["test"], int(c.n_emcee))
-        cases = [x for n, p in _datasets(c.test, cache) for x in _cases_of(p, n, cfg, c, sub)]
+        cases = [x for n, p in _datasets(c.test, cache, rig)
+                 for x in _cases_of(p, n, cfg, c, sub)]  # fmt: skip
         em = calibration.posterior_table(cases, method=Emcee(**to_plain(c.emcee)))
         em.to_parquet(here / "emcee_cases.parquet")
         ev = calibration.evaluate(em, {m: t["scale_model"] for m, t in res.terms.items()})
@@ -117,10 +127,15 @@ def run(cfg: Any) -> dict[str, Any]:
         split="test")], ignore_index=True).drop(columns=[f"cov_{q:.2f}" for q in
         calibration.LEVELS_CURVE]).to_parquet(here / "cases.parquet")  # fmt: skip
     fig = calibration.reliability_figure(res.evaluated["scale_model"], here / "reliability.png",
-                                         title="held-out scenes")  # fmt: skip
+                                         title=f"held-out scenes, rig {rig}")  # fmt: skip
+    ops = res.touch[(res.touch["kind"] == "scale_model") & (res.touch["scenario"] == "all")]
+    calibration.touch_tradeoff_figure(res.curves, ops, here / "touch_tradeoff.png",
+                                      title=f"held out, rig {rig}")  # fmt: skip
     terms = {
+        "rig": rig,
         "discrepancy": {m: t["scale_model"].to_config() for m, t in res.terms.items()},
         "threshold_by_method": res.thresholds,
+        "touch_rule": {m: r.to_config() for m, r in res.rules.items()},
     }
     (here / "terms.yaml").write_text(yaml.safe_dump(terms, sort_keys=False))
     print("\n".join(report))

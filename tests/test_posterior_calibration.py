@@ -174,3 +174,109 @@ def test_t_regions_cover_t_draws():
     for q in (0.5, 0.9):
         assert np.mean(m2 <= radius2(q, 3.5)) == pytest.approx(q, abs=0.01)
     assert radius2(0.9) == pytest.approx(stats.chi2.ppf(0.9, 3))
+
+
+def _step_rows(n, seed):
+    """Residuals whose scale the features explain only in part: log s grows linearly with the
+    first feature, and fruits past x0 > 1 (the "worst seen") are 4x wider again - a jump the
+    linear scale model cannot follow."""
+    rng = np.random.default_rng(seed)
+    X = rng.normal(0.0, 1.0, (n, len(FEATURES)))
+    log_s = 1.0 + 0.5 * X[:, :1] + np.where(X[:, :1] > 1.0, np.log(4.0), 0.0)
+    r = rng.normal(0.0, 1.0, (n, 3)) * np.sqrt(np.exp(2 * log_s) + 1.0)
+    mean = rng.normal(0.0, 50.0, (n, 3))
+    return pd.DataFrame(dict(
+        id=[f"f{i}" for i in range(n)], dataset=f"seed{seed}", cpd_method="rigid", status="ok",
+        scenario=np.where(X[:, 0] > 1.0, "worst", "rest"), err_mm=np.linalg.norm(r, axis=1),
+        residual=list(r), V=[np.eye(3).ravel()] * n, features=list(X), Q=[np.eye(3).ravel()] * n,
+        mean=list(mean), truth=list(mean + r), robot=list(mean),
+    ))  # fmt: skip
+
+
+def test_mondrian_groups_cover_the_worst_seen_fruits():
+    """One global conformal factor under-covers the worst-seen sixth of held-out fruits; six
+    groups on the scale model's own risk score (no label read; the top one is about that
+    sixth) bring it to its level, and the fitted term round-trips through its config."""
+    from pepperjax.posterior._discrepancy import (
+        discrepancy_from_config,
+        mahalanobis2_local,
+        radius2,
+    )
+
+    train, test = _step_rows(720, seed=3), _step_rows(720, seed=4)
+    a, t = calibration._arrays(train), calibration._arrays(test)
+    names = FEATURES[:2]
+    worst = (test["scenario"] == "worst").to_numpy()
+
+    def coverage(term):
+        x = t["X"][:, :2]
+        m2 = mahalanobis2_local(t["r"], t["V"], np.asarray(term.bias_mm), np.exp(term.log_std(x)))
+        inside = m2 <= np.array([radius2(0.9, d) for d in np.broadcast_to(term.dof_of(x), len(x))])
+        return inside[worst].mean(), inside.mean()
+
+    one = fit_scale_model(a["r"], a["V"], a["X"][:, :2], names, n_groups=1)
+    six = fit_scale_model(a["r"], a["V"], a["X"][:, :2], names, n_groups=6)
+    band = 3 * np.sqrt(0.09 / worst.sum())
+    assert coverage(one)[0] < 0.9 - band  # the global step misses the jump
+    w6, all6 = coverage(six)
+    assert abs(w6 - 0.9) < band and abs(all6 - 0.9) < 3 * np.sqrt(0.09 / 720)
+    assert len(six.group_edges) == 5 and six.group_k[5] > six.group_k[4]  # the jump
+    back = discrepancy_from_config(six.to_config())
+    x = t["X"][:, :2]
+    np.testing.assert_allclose(back.log_std(x), six.log_std(x))
+    np.testing.assert_array_equal(back.dof_of(x), six.dof_of(x))
+    with pytest.raises(InputError, match="group_k"):
+        ScaleModel(names, (0, 0, 0), (1, 1, 1), (0, 0), (0, 0), (1, 1), group_edges=(0.0,))
+
+
+def test_miss_model_ranks_and_its_rule_minimizes_cost():
+    """A miss that depends on a feature's square (both ends are bad): the logistic model with
+    quadratic terms ranks held-out misses near the oracle; its threshold is the expected-cost
+    choice; the rule round-trips through PosteriorSettings and decides needs_touch_check."""
+    from sklearn.metrics import roc_auc_score
+
+    from pepperjax.posterior import MissModel, PosteriorSettings, fit_miss_model, needs_touch_check
+    from pepperjax.posterior._miss import choose_miss_threshold
+
+    rng = np.random.default_rng(7)
+    X = rng.normal(0.0, 1.0, (4000, 2))
+    logit = -2.0 + 1.5 * X[:, 0] ** 2 + 0.5 * X[:, 1]
+    y = rng.random(4000) < 1.0 / (1.0 + np.exp(-logit))
+    model = fit_miss_model(X[:2000], y[:2000], ("a", "b"), c=1.0)
+    auc = roc_auc_score(y[2000:], model.p_miss(X[2000:]))
+    oracle = roc_auc_score(y[2000:], logit[2000:])
+    assert auc > oracle - 0.02 and auc > 0.75
+    p = np.array([0.05, 0.1, 0.3, 0.6, 0.8, 0.9])
+    miss = np.array([False, False, False, True, False, True])
+    assert choose_miss_threshold(p, miss, cost_miss=10, cost_check=1) == pytest.approx(0.3)
+    assert choose_miss_threshold(p, miss, cost_miss=0.5, cost_check=1) == 1.0  # never check
+    rule = MissModel(("visible_fraction", "extent"), (0.7, 0.8), (0.2, 0.2), -1.0,
+                     (-2.0, 0.0, 0.0, 0.0, 0.0), threshold=0.5)  # fmt: skip
+    s = PosteriorSettings.from_config({"touch_rule": {"rigid": rule.to_config()}, "rig": "ideal"})
+    assert s.rule_for("rigid") == rule and s.rule_for("affine") is None and s.rig == "ideal"
+
+    cone = TruncatedCone(16.0, 21.0, 85.0)
+    pts, m = cone.grid(16)
+    pts = np.asarray(pts, float)[np.asarray(m)] + np.array([380.0, 0.0, 0.0])
+    ref = Transform.similarity(np.eye(3, dtype=np.float32), 1.0, np.array([380.0, 0.0, 0.0]))
+    post = stem_posterior(pts, ref, model=cone, options=FAST)
+    post = post._replace(p_capture=1.0, diagnostics=post.diagnostics._replace(status="ok"))
+    vis = np.array(FEATURES) == "visible_fraction"
+    seen = post._replace(features=np.where(vis, 0.95, 0.8))
+    hidden = post._replace(features=np.where(vis, 0.3, 0.8))
+    assert not needs_touch_check(seen, 0.9, rule) and needs_touch_check(hidden, 0.9, rule)
+    assert not needs_touch_check(hidden, 0.9)  # P(capture) = 1 without the rule
+
+
+def test_touch_curves_span_the_tradeoff():
+    train, test = _step_rows(200, seed=5), _step_rows(200, seed=6)
+    res = calibration.run_study(train, test, features=FEATURES[:2], touch_rule="miss_model")
+    cu = res.curves
+    assert set(cu["score"]) == {"P(capture) of the posterior", "P(miss) model"}
+    for _, g in cu.groupby("score"):
+        g = g.sort_values("threshold")
+        assert g["sent"].iloc[0] == 1.0 and g["caught"].iloc[0] == 1.0
+        assert g["sent"].iloc[-1] == 0.0
+        assert np.all(np.diff(g["sent"].to_numpy()) <= 0)
+    t = res.touch.set_index(["kind", "scenario"]).loc[("scale_model", "all")]
+    assert t["rule"] == "P(miss) model" and 0.0 < t["sent_to_check"] < 1.0

@@ -26,11 +26,18 @@ has the mean, covariance, credible ellipsoids and P(capture) around the robot's 
 
 from . import _calibration as calibration
 from . import _figures as figures
-from ._decision import PosteriorSettings, needs_touch_check, posterior_columns
+from ._decision import (
+    PosteriorSettings,
+    needs_touch_check,
+    platform_of,
+    posterior_columns,
+    posterior_of,
+)
 from ._discrepancy import Discrepancy, ScaleModel, fit_scale_model
 from ._emcee import ChainTooShortWarning
 from ._evidence import FEATURES, FitContext
 from ._methods import Emcee, Laplace, stem_posterior
+from ._miss import MissModel, fit_miss_model
 from ._model import ModelOptions, StemPrior
 from ._result import Diagnostics, Ellipsoid, PosteriorStatus, StemPosterior
 
@@ -43,6 +50,7 @@ __all__ = [
     "Emcee",
     "FitContext",
     "Laplace",
+    "MissModel",
     "ModelOptions",
     "PosteriorSettings",
     "PosteriorStatus",
@@ -51,8 +59,11 @@ __all__ = [
     "StemPrior",
     "calibration",
     "figures",
+    "fit_miss_model",
     "fit_scale_model",
     "needs_touch_check",
+    "platform_of",
     "posterior_columns",
+    "posterior_of",
     "stem_posterior",
 ]

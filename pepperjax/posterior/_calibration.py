@@ -8,13 +8,16 @@ CPD method and inference method). The study then:
 
 1. fits, on the *training* rows and per CPD method, a constant :class:`Discrepancy` (the old
    term, as a baseline) and a :class:`ScaleModel` (:func:`fit_terms`);
-2. chooses the touch-check threshold on P(capture) on the training rows by an expected-cost rule
-   (:func:`choose_threshold`);
+2. chooses the touch-check rule on the training rows by an expected-cost rule: a threshold on
+   P(capture) (:func:`choose_threshold`), or (shipped) a logistic model of the miss on the
+   evidence features with its threshold chosen on out-of-fold predictions (:func:`fit_rules`,
+   :class:`~pepperjax.posterior.MissModel`);
 3. reports on the *held-out* rows (scenes of other seeds) the coverage of the 50 / 90 % regions
    per CPD method and per scenario / occlusion type, the median trace of the covariance, and
    the touch check's share of fruits sent to a check and of real misses (> capture radius)
-   caught (:func:`evaluate`, :func:`touch_table`); :func:`reliability_figure` draws nominal vs
-   empirical coverage per method and occlusion type.
+   caught (:func:`evaluate`, :func:`touch_table`) and the whole trade-off of each ranking
+   (:func:`touch_curves`); :func:`reliability_figure` draws nominal vs empirical coverage per
+   method and occlusion type, :func:`touch_tradeoff_figure` the trade-off.
 
 The table holds everything the fits need, so they rerun in seconds from its parquet cache.
 """
@@ -40,8 +43,9 @@ from ._discrepancy import (
     radius2,
 )
 from ._evidence import FEATURES
-from ._figures import reliability_figure
+from ._figures import reliability_figure, touch_tradeoff_figure
 from ._methods import Emcee, Laplace, stem_posterior
+from ._miss import MissModel, choose_miss_threshold, fit_miss_model
 from ._model import ModelOptions, StemPrior
 
 __all__ = [
@@ -51,12 +55,16 @@ __all__ = [
     "collect_cases",
     "coverage_table",
     "evaluate",
+    "fit_rules",
     "fit_terms",
     "markdown",
     "posterior_table",
     "reliability_figure",
     "run_study",
+    "touch_curves",
     "touch_table",
+    "touch_tradeoff_figure",
+    "with_checks",
 ]
 
 LEVELS_CURVE = tuple(float(q) for q in np.round(np.arange(0.05, 1.0, 0.05), 2))
@@ -212,9 +220,10 @@ def fit_terms(
     features: Sequence[str] = FEATURES,
     ridge: float = 1.0,
     level: float = 0.9,
+    n_groups: int = 1,
 ) -> dict[str, dict[str, Discrepancy | ScaleModel]]:
     """Per CPD method: ``{"constant": Discrepancy, "scale_model": ScaleModel}`` fitted on the
-    training rows."""
+    training rows (``n_groups``: the scale model's Mondrian groups, :func:`fit_scale_model`)."""
     idx = [FEATURES.index(f) for f in features]
     out = {}
     for cpd_method, g in train.groupby("cpd_method"):
@@ -222,7 +231,13 @@ def fit_terms(
         out[str(cpd_method)] = {
             "constant": constant_term(g, level),
             "scale_model": fit_scale_model(
-                a["r"], a["V"], a["X"][:, idx], tuple(features), ridge=ridge, level=level
+                a["r"],
+                a["V"],
+                a["X"][:, idx],
+                tuple(features),
+                ridge=ridge,
+                level=level,
+                n_groups=n_groups,
             ),
         }
     return out
@@ -232,33 +247,43 @@ def apply_term(
     df: pd.DataFrame, term: Discrepancy | ScaleModel, *, radius: float = 15.0
 ) -> pd.DataFrame:
     """Per row: ``m2`` (squared Mahalanobis distance of the truth in the scale matrix), ``dof``,
-    ``trace`` (of the covariance, mm^2) and ``p_capture`` under the model posterior plus
-    ``term`` (as :func:`pepperjax.posterior.stem_posterior` builds them)."""
+    ``group`` (the term's Mondrian group), ``trace`` (of the covariance, mm^2) and
+    ``p_capture`` under the model posterior plus ``term`` (as
+    :func:`pepperjax.posterior.stem_posterior` builds them)."""
     a = _arrays(df)
     n = len(df)
     if isinstance(term, ScaleModel):
-        idx = [FEATURES.index(f) for f in term.features]
-        std = np.exp(term.log_std(a["X"][:, idx]))
+        x = a["X"][:, [FEATURES.index(f) for f in term.features]]
+        std = np.exp(term.log_std(x))
+        dof = np.asarray(term.dof_of(x), float).reshape(n)
+        group = np.asarray(term.group(x)).reshape(n)
     else:
         std = np.tile(np.asarray(term.std_mm), (n, 1))
+        dof, group = np.full(n, float(term.dof)), np.zeros(n, int)
     bias = np.asarray(term.bias_mm)
     m2 = mahalanobis2_local(a["r"], a["V"], bias, std)
     S_local = a["V"] + np.einsum("na,ab->nab", std**2, np.eye(3))
     S = np.einsum("nij,njk,nlk->nil", a["Q"], S_local, a["Q"])
     mean = a["mean"] + np.einsum("nij,j->ni", a["Q"], bias)
-    dof = float(term.dof)
-    inflate = 1.0 if np.isinf(dof) else dof / (dof - 2.0)
+    finite = np.isfinite(dof)
+    inflate = np.where(finite, dof / np.where(finite, dof - 2.0, 1.0), 1.0)
     rng = np.random.default_rng(0)
     z = rng.standard_normal((4000, 3))
-    if not np.isinf(dof):
-        z = z * np.sqrt(dof / rng.chisquare(dof, 4000))[:, None]  # t draws of scale S
+    chi = {float(d): np.sqrt(d / rng.chisquare(d, 4000)) for d in np.unique(dof[finite])}
     p = np.empty(n)
     for i in range(n):
         L = np.linalg.cholesky(0.5 * (S[i] + S[i].T) + 1e-9 * np.eye(3))
-        draws = mean[i] + z @ L.T
+        zi = z * chi[float(dof[i])][:, None] if finite[i] else z  # t draws of scale S
+        draws = mean[i] + zi @ L.T
         p[i] = np.mean(np.linalg.norm(draws - a["robot"][i], axis=1) <= radius)
     return pd.DataFrame(
-        {"m2": m2, "dof": dof, "trace": inflate * np.trace(S, axis1=1, axis2=2), "p_capture": p},
+        {
+            "m2": m2,
+            "dof": dof,
+            "group": group,
+            "trace": inflate * np.trace(S, axis1=1, axis2=2),
+            "p_capture": p,
+        },
         index=df.index,
     )
 
@@ -316,31 +341,91 @@ def choose_threshold(
     return float(min(cands[int(np.argmin(cost))], 1.0))
 
 
+def _miss_of(df: pd.DataFrame, radius: float) -> np.ndarray:
+    return (df["err_mm"] > radius).to_numpy(bool)
+
+
+def _feature_matrix(df: pd.DataFrame, names: Sequence[str]) -> np.ndarray:
+    return _arrays(df)["X"][:, [FEATURES.index(f) for f in names]]
+
+
+def fit_rules(
+    train: pd.DataFrame,
+    *,
+    features: Sequence[str],
+    c: float = 0.3,
+    cost_miss: float = 10.0,
+    cost_check: float = 1.0,
+    radius: float = 15.0,
+) -> dict[str, MissModel]:
+    """Per CPD method: a :class:`MissModel` fitted on the training rows whose inference is ok
+    (the rest are checked anyway), its threshold the least expected cost on *out-of-fold*
+    predictions (folds: the training datasets, or 5 interleaved folds from one dataset), so
+    that the threshold does not ride on the fit's own optimism."""
+    out = {}
+    for cpd_method, g in train[train["status"] == "ok"].groupby("cpd_method"):
+        X, y = _feature_matrix(g, features), _miss_of(g, radius)
+        datasets = g["dataset"].to_numpy()
+        folds = datasets if len(set(datasets)) > 1 else np.arange(len(g)) % 5
+        oof = np.full(len(g), np.nan)
+        for f in np.unique(folds):
+            hold = folds == f
+            if y[~hold].all() or not y[~hold].any():
+                continue
+            oof[hold] = fit_miss_model(X[~hold], y[~hold], features, c=c).p_miss(X[hold])
+        ok = np.isfinite(oof)
+        th = choose_miss_threshold(oof[ok], y[ok], cost_miss=cost_miss, cost_check=cost_check)
+        out[str(cpd_method)] = fit_miss_model(X, y, features, c=c, threshold=th, radius_mm=radius)
+    return out
+
+
+def with_checks(
+    ev: pd.DataFrame,
+    thresholds: Mapping[str, float],
+    rules: Mapping[str, MissModel] | None = None,
+) -> pd.DataFrame:
+    """``ev`` with ``p_miss`` (NaN without a rule) and ``check``: as
+    :func:`~pepperjax.posterior.needs_touch_check`, the inference not ok, else the CPD method's
+    rule (``P(miss) > threshold``) if it has one, else ``P(capture) < threshold``."""
+    rules = dict(rules or {})
+    p_miss = np.full(len(ev), np.nan)
+    check = np.zeros(len(ev), bool)
+    pos = {k: i for i, k in enumerate(ev.index)}
+    for m, g in ev.groupby("cpd_method"):
+        idx = [pos[k] for k in g.index]
+        if str(m) in rules:
+            r = rules[str(m)]
+            p_miss[idx] = r.p_miss(_feature_matrix(g, r.features))
+            check[idx] = p_miss[idx] > r.threshold
+        else:
+            check[idx] = g["p_capture"].to_numpy(float) < thresholds[str(m)]
+    check |= (ev["status"] != "ok").to_numpy()
+    return ev.assign(p_miss=p_miss, check=check)
+
+
 def touch_table(
     ev: pd.DataFrame,
     thresholds: Mapping[str, float],
     *,
     radius: float = 15.0,
     by: Sequence[str] = ("cpd_method",),
+    rules: Mapping[str, MissModel] | None = None,
 ) -> pd.DataFrame:
-    """Share of fruits sent to a check and share of real misses (error > ``radius``) caught."""
-    ev = ev.assign(
-        # as needs_touch_check: P(capture) below the threshold, or the inference not ok
-        check=[
-            p < thresholds[m] or st != "ok"
-            for p, m, st in zip(ev["p_capture"], ev["cpd_method"], ev["status"], strict=True)
-        ],
-        miss=ev["err_mm"] > radius,
-    )
+    """Share of fruits sent to a check and share of real misses (error > ``radius``) caught
+    (the check as :func:`with_checks`)."""
+    ev = with_checks(ev, thresholds, rules).assign(miss=lambda d: d["err_mm"] > radius)
+    rules = dict(rules or {})
     rows = []
     for key, g in ev.groupby(list(by)):
         key = key if isinstance(key, tuple) else (key,)
         miss = g["miss"].to_numpy()
+        m = g["cpd_method"].iloc[0]
         rows.append(
             dict(zip(by, key, strict=True))
             | dict(
                 n=len(g),
-                threshold=thresholds[g["cpd_method"].iloc[0]],
+                rule="P(miss) model" if m in rules else "P(capture)",
+                threshold=rules[m].threshold if m in rules else thresholds[m],
                 sent_to_check=float(g["check"].mean()),
                 n_misses=int(miss.sum()),
                 misses_caught=float(g["check"][miss].mean()) if miss.any() else float("nan"),
@@ -349,15 +434,41 @@ def touch_table(
     return pd.DataFrame(rows)
 
 
+def touch_curves(
+    ev: pd.DataFrame, rules: Mapping[str, MissModel] | None = None, *, radius: float = 15.0
+) -> pd.DataFrame:
+    """The trade-off of each ranking score per CPD method: ``cpd_method, score, threshold,
+    sent, caught`` over every threshold (fruits whose inference is not ok are always sent);
+    scores: ``1 - P(capture)`` of the posterior and, with ``rules``, ``P(miss)``."""
+    ev = with_checks(ev, {m: 0.5 for m in ev["cpd_method"].unique()}, rules)
+    rows = []
+    for m, g in ev.groupby("cpd_method"):
+        miss = _miss_of(g, radius)
+        forced = (g["status"] != "ok").to_numpy()
+        scores = {"P(capture) of the posterior": 1.0 - g["p_capture"].to_numpy(float)}
+        if np.isfinite(g["p_miss"]).all():
+            scores["P(miss) model"] = g["p_miss"].to_numpy(float)
+        for name, sc in scores.items():
+            for t in np.unique(np.concatenate([sc, [np.inf]])):
+                sent = forced | (sc >= t)
+                rows.append(
+                    dict(cpd_method=m, score=name, threshold=float(t), sent=float(sent.mean()),
+                         caught=float(sent[miss].mean()) if miss.any() else float("nan"))
+                )  # fmt: skip
+    return pd.DataFrame(rows)
+
+
 @dataclasses.dataclass
 class StudyResult:
-    """What :func:`run_study` found: the fitted terms and thresholds, and the held-out report."""
+    """What :func:`run_study` found: the fitted terms and rules, and the held-out report."""
 
     terms: dict[str, dict[str, Discrepancy | ScaleModel]]  # cpd method -> kind -> term
     thresholds: dict[str, float]  # cpd method -> P(capture) threshold (scale model)
     evaluated: dict[str, pd.DataFrame]  # kind -> held-out rows with m2, trace, p_capture, cov_*
     coverage: pd.DataFrame  # kind, cpd_method, scenario ("all" too), n, coverage_50/90, ...
-    touch: pd.DataFrame  # kind, cpd_method, scenario, n, threshold, sent_to_check, ...
+    touch: pd.DataFrame  # kind, cpd_method, scenario, n, rule, threshold, sent_to_check, ...
+    rules: dict[str, MissModel] = dataclasses.field(default_factory=dict)  # cpd method -> rule
+    curves: pd.DataFrame | None = None  # held-out trade-off (touch_curves), scale model
 
 
 def run_study(
@@ -370,15 +481,36 @@ def run_study(
     cost_miss: float = 10.0,
     cost_check: float = 1.0,
     radius: float = 15.0,
+    n_groups: int = 1,
+    touch_rule: str = "p_capture",
+    miss_features: Sequence[str] | None = None,
+    miss_c: float = 0.3,
 ) -> StudyResult:
-    """Fit on ``train`` (per CPD method), choose the touch-check thresholds on ``train``, and
-    report on ``test`` (rows of :func:`posterior_table`; their ``dataset`` values must differ)."""
+    """Fit on ``train`` (per CPD method), choose the touch-check rule on ``train``, and report on
+    ``test`` (rows of :func:`posterior_table`; their ``dataset`` values must differ).
+
+    ``n_groups``: the scale model's Mondrian groups (:func:`fit_scale_model`); ``touch_rule``:
+    ``"p_capture"`` (a threshold on P(capture), :func:`choose_threshold`) or ``"miss_model"``
+    (:func:`fit_rules` on ``miss_features``, default ``features``, inverse penalty ``miss_c``);
+    both with the costs ``cost_miss`` (an unchecked miss) and ``cost_check`` (a check)."""
     if not len(train) or not len(test):
         raise InputError("train/test", (len(train), len(test)), "both splits need fruits")
     shared = set(train["dataset"]) & set(test["dataset"])
     if shared:
         raise InputError("test", sorted(shared), "held-out datasets must not be fitted on")
-    terms = fit_terms(train, features=features, ridge=ridge, level=level)
+    if touch_rule not in ("p_capture", "miss_model"):
+        raise InputError("touch_rule", touch_rule, "must be 'p_capture' or 'miss_model'")
+    terms = fit_terms(train, features=features, ridge=ridge, level=level, n_groups=n_groups)
+    rules = {}
+    if touch_rule == "miss_model":
+        rules = fit_rules(
+            train,
+            features=tuple(miss_features or features),
+            c=miss_c,
+            cost_miss=cost_miss,
+            cost_check=cost_check,
+            radius=radius,
+        )
     thresholds: dict[str, float] = {}
     evaluated, cov_parts, touch_parts = {}, [], []
     for kind in ("constant", "scale_model"):
@@ -393,13 +525,14 @@ def run_study(
             )
             for m, g in tr[tr["status"] == "ok"].groupby("cpd_method")  # the rest: checked
         }
+        kind_rules = rules if kind == "scale_model" else {}
         if kind == "scale_model":
             thresholds = th
         ev = evaluate(test, chosen, radius=radius)
-        evaluated[kind] = ev
+        evaluated[kind] = with_checks(ev, th, kind_rules)
         for by in (("cpd_method",), ("cpd_method", "scenario")):
             c = coverage_table(ev, by)
-            t = touch_table(ev, th, radius=radius, by=by)
+            t = touch_table(ev, th, radius=radius, by=by, rules=kind_rules)
             if len(by) == 1:
                 c["scenario"], t["scenario"] = "all", "all"
             cov_parts.append(c.assign(kind=kind))
@@ -415,6 +548,8 @@ def run_study(
         evaluated,
         coverage.sort_values(cols, ignore_index=True),
         touch.sort_values(cols, ignore_index=True),
+        rules,
+        touch_curves(evaluated["scale_model"], rules, radius=radius),
     )
 
 

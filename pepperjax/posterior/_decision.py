@@ -15,8 +15,9 @@ from ..cpd import CPDResult
 from ..geometry import Transform
 from ..pipeline import PoseEstimate
 from ._discrepancy import Discrepancy, ScaleModel, discrepancy_from_config
-from ._evidence import FitContext
+from ._evidence import FEATURES, FitContext
 from ._methods import Emcee, Laplace, stem_posterior
+from ._miss import MissModel
 from ._model import ModelOptions, StemPrior
 from ._result import StemPosterior
 
@@ -26,18 +27,27 @@ COV_COLUMNS = ("cp_cov_xx", "cp_cov_xy", "cp_cov_xz", "cp_cov_yy", "cp_cov_yz", 
 _IJ = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 
 
-def needs_touch_check(posterior: StemPosterior, threshold: float = 0.9) -> bool:
-    """True when the cut may miss: ``P(capture) < threshold``.
+def needs_touch_check(
+    posterior: StemPosterior, threshold: float = 0.9, rule: MissModel | None = None
+) -> bool:
+    """True when the cut may miss: ``P(capture) < threshold``, or with a ``rule`` (a
+    :class:`~pepperjax.posterior.MissModel` on the posterior's evidence features)
+    ``P(miss) > rule.threshold``.
 
     The robot should then verify the stem with the piezo touch sensor or rescan (thesis §3.3.5:
     the computed cutting point is "a good first guess" for the end effector's sensors). A
-    posterior whose diagnostics are not ``ok`` always asks for a check. The shipped threshold
-    is the expected-cost rule chosen on training scenes
-    (:func:`pepperjax.posterior.calibration.choose_threshold`).
+    posterior whose diagnostics are not ``ok`` always asks for a check. The shipped rule and
+    threshold are the expected-cost choices on training scenes
+    (:func:`pepperjax.posterior.calibration.choose_threshold`, ``choose_miss_threshold``).
     """
     if not 0.0 < threshold <= 1.0:
         raise InputError("threshold", threshold, "must be in (0, 1]")
-    return bool(posterior.p_capture < threshold or not posterior.diagnostics.ok)
+    if not posterior.diagnostics.ok:
+        return True
+    if rule is not None:
+        x = np.asarray(posterior.features, float)[[FEATURES.index(n) for n in rule.features]]
+        return bool(rule.needs_check(x))
+    return bool(posterior.p_capture < threshold)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +63,13 @@ class PosteriorSettings:
     threshold_by_method : mapping of CPD method -> float
         Thresholds chosen per CPD method (by ``pepperjax calibration``); ``threshold`` for any
         other.
+    touch_rule : mapping of CPD method -> MissModel
+        The touch-check rule per CPD method (``P(miss) > its threshold``, fitted by
+        ``pepperjax calibration``); a method without one uses the P(capture) threshold.
+    rig : str, optional
+        The rig profile (``configs/rig/``) the terms were fitted for: fitted terms do not carry
+        over between profiles (``configs/posterior/laplace.yaml``: ideal,
+        ``laplace_thesis.yaml``: thesis).
     options, prior
         :class:`ModelOptions`, :class:`StemPrior`.
     discrepancy : mapping of CPD method -> term
@@ -70,6 +87,8 @@ class PosteriorSettings:
     )
     seed: int = 0
     threshold_by_method: Mapping[str, float] = dataclasses.field(default_factory=dict)
+    touch_rule: Mapping[str, MissModel] = dataclasses.field(default_factory=dict)
+    rig: str | None = None
 
     def __post_init__(self):
         for name, th in [("threshold", self.threshold), *self.threshold_by_method.items()]:
@@ -81,6 +100,9 @@ class PosteriorSettings:
     def threshold_for(self, cpd_method: str) -> float:
         return float(self.threshold_by_method.get(cpd_method, self.threshold))
 
+    def rule_for(self, cpd_method: str) -> MissModel | None:
+        return self.touch_rule.get(cpd_method)
+
     def discrepancy_for(self, cpd_method: str) -> Discrepancy | ScaleModel:
         d = self.discrepancy
         return d.get(cpd_method, d.get("default", Discrepancy()))
@@ -91,7 +113,9 @@ class PosteriorSettings:
         (``laplace``/``emcee``/``none``), ``laplace``/``emcee`` (the strategy's fields),
         ``capture_radius_mm``, ``threshold``, ``threshold_by_method``, ``options``, ``prior``,
         ``discrepancy`` (a term, or CPD method -> term: ``kind: constant`` with ``bias_mm,
-        std_mm`` or ``kind: scale_model`` with the fields of :class:`ScaleModel`), ``seed``."""
+        std_mm`` or ``kind: scale_model`` with the fields of :class:`ScaleModel`), ``seed``,
+        ``touch_rule`` (CPD method -> the fields of :class:`MissModel`), ``rig`` (the rig
+        profile the terms were fitted for)."""
         c = dict(cfg or {})
         name = str(c.get("method", "laplace"))
         try:
@@ -119,6 +143,11 @@ class PosteriorSettings:
                 threshold_by_method={
                     str(k): float(v) for k, v in dict(c.get("threshold_by_method") or {}).items()
                 },
+                touch_rule={
+                    str(k): MissModel.from_config(v)
+                    for k, v in dict(c.get("touch_rule") or {}).items()
+                },
+                rig=None if c.get("rig") is None else str(c.get("rig")),
             )
         except TypeError as err:
             raise InputError("posterior", sorted(c), f"unknown setting: {err}") from err
@@ -243,7 +272,9 @@ def posterior_columns(
         cp_std_y=float(std[1]),
         cp_std_z=float(std[2]),
         p_capture=float(post.p_capture),
-        needs_touch_check=needs_touch_check(post, s.threshold_for(estimate.method)),
+        needs_touch_check=needs_touch_check(
+            post, s.threshold_for(estimate.method), s.rule_for(estimate.method)
+        ),
         posterior_status=post.diagnostics.status,
     )
     return cols

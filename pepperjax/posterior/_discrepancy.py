@@ -29,6 +29,15 @@ or split clusters), so the cutting point's error is not the model posterior's al
   ~100 training fruits per method their uncertainty is small next to ``s``. A global factor
   ``k`` on ``s`` (a one-parameter conformal step, :func:`fit_scale_model` ``level``) then makes
   the training coverage of the ``level`` ellipsoid exact; that step is frequentist.
+
+* Mondrian (group-conditional) conformal step: the fruits are split into ``G`` groups by their
+  own risk score ``eta = beta . z(x)`` (the features' part of ``log s``, so the group is what the
+  measurement shows; no truth label is read at prediction time), at training quantiles
+  ``group_edges``; each group gets its own factor ``k_g`` and tails ``dof_g``, chosen on its
+  training fruits as the global step does (with the finite-sample correction
+  ``ceil((n + 1) level) / n``). A single ``k`` under-covers the worst-seen fruits (heavily
+  occluded ones, whose misses are the grossest) and over-covers the best-seen; per group it
+  does not.
 """
 
 from __future__ import annotations
@@ -80,6 +89,10 @@ class Discrepancy:
         """``(bias (3,), std (3,))`` in the local frame (mm); ``features`` are ignored."""
         return np.asarray(self.bias_mm), np.asarray(self.std_mm)
 
+    def dof_of(self, features: np.ndarray | None = None) -> float:
+        """Gaussian: infinite degrees of freedom for every fruit."""
+        return math.inf
+
     def to_config(self) -> dict[str, Any]:
         return {"kind": "constant", "bias_mm": list(self.bias_mm), "std_mm": list(self.std_mm)}
 
@@ -109,6 +122,11 @@ class ScaleModel:
     dof : float
         Degrees of freedom (> 2) of the multivariate t the per-fit scale's marginal gives;
         ``inf``: Gaussian.
+    group_edges : (G - 1,)
+        Ascending edges on ``eta`` (module docstring) of the Mondrian groups; empty: one group
+        (``k``, ``dof``).
+    group_k, group_dof : (G,)
+        Each group's factor and tails (replace ``k`` and ``dof`` for its fruits).
     """
 
     features: tuple[str, ...]
@@ -120,6 +138,9 @@ class ScaleModel:
     k: float = 1.0
     max_log_std: float = math.log(150.0)
     dof: float = math.inf
+    group_edges: tuple[float, ...] = ()
+    group_k: tuple[float, ...] = ()
+    group_dof: tuple[float, ...] = ()
 
     def __post_init__(self):
         f = len(self.features)
@@ -135,18 +156,53 @@ class ScaleModel:
         if not float(self.dof) > 2:
             raise InputError("dof", self.dof, "must be > 2 (a finite variance) or inf")
         object.__setattr__(self, "dof", float(self.dof))
-        for name in ("features", "bias_mm", "log_std0", "weights", "x_mean", "x_scale"):
+        g = len(self.group_edges) + 1 if self.group_edges else 0
+        if (len(self.group_k), len(self.group_dof)) != (g, g):
+            raise InputError(
+                "group_k/group_dof",
+                (self.group_k, self.group_dof),
+                f"need {g} values each (one per group of group_edges)",
+            )
+        if np.any(np.diff(np.asarray(self.group_edges, float)) < 0):
+            raise InputError("group_edges", self.group_edges, "must be ascending")
+        if g and not (
+            np.all(np.asarray(self.group_k) > 0) and np.all(np.asarray(self.group_dof) > 2)
+        ):
+            raise InputError(
+                "group_k/group_dof", (self.group_k, self.group_dof), "need k > 0, dof > 2"
+            )
+        for name in ("features", "bias_mm", "log_std0", "weights", "x_mean", "x_scale",
+                     "group_edges", "group_k", "group_dof"):  # fmt: skip
             v = getattr(self, name)
             object.__setattr__(self, name, tuple(v if name == "features" else map(float, v)))
 
-    def log_std(self, features: np.ndarray) -> np.ndarray:
-        """``log s`` (mm) for features ``(F,)`` or ``(N, F)``: shape ``(3,)`` or ``(N, 3)``."""
+    def eta(self, features: np.ndarray) -> np.ndarray:
+        """The risk score ``beta . z(x)`` (the features' part of ``log s``): ``()`` or ``(N,)``."""
         x = np.asarray(features, float)
         z = (x - np.asarray(self.x_mean)) / np.asarray(self.x_scale)
         z = np.clip(np.nan_to_num(z, nan=0.0), -6.0, 6.0)  # unseen values: at most 6 sd out
-        eta = z @ np.asarray(self.weights)
-        out = np.asarray(self.log_std0) + np.asarray(eta)[..., None] + math.log(self.k)
+        return np.asarray(z @ np.asarray(self.weights))
+
+    def group(self, features: np.ndarray) -> np.ndarray:
+        """Mondrian group of each fruit (``()`` or ``(N,)`` int; 0 without groups)."""
+        return np.searchsorted(np.asarray(self.group_edges), self.eta(features), side="right")
+
+    def _k_dof(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if not self.group_edges:
+            shape = self.eta(features).shape
+            return np.full(shape, self.k), np.full(shape, self.dof)
+        g = self.group(features)
+        return np.asarray(self.group_k)[g], np.asarray(self.group_dof)[g]
+
+    def log_std(self, features: np.ndarray) -> np.ndarray:
+        """``log s`` (mm) for features ``(F,)`` or ``(N, F)``: shape ``(3,)`` or ``(N, 3)``."""
+        k, _ = self._k_dof(features)
+        out = np.asarray(self.log_std0) + (self.eta(features) + np.log(k))[..., None]
         return np.minimum(out, self.max_log_std)
+
+    def dof_of(self, features: np.ndarray) -> np.ndarray:
+        """Degrees of freedom of the t for features ``(F,)`` or ``(N, F)`` (its group's)."""
+        return self._k_dof(features)[1]
 
     def terms(self, features: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """``(bias (3,), std (3,))`` in the local frame (mm) for one fruit's features."""
@@ -257,6 +313,8 @@ def fit_scale_model(
     ridge: float = 1.0,
     level: float | None = 0.9,
     heavy_tails: bool = True,
+    n_groups: int = 1,
+    min_group: int = 20,
 ) -> ScaleModel:
     """Fit a :class:`ScaleModel` on training fruits (MAP by optimistix BFGS, module docstring).
 
@@ -281,6 +339,10 @@ def fit_scale_model(
         A multivariate t (the per-fit scale marginalized) with ``dof`` degrees of freedom;
         False: Gaussian (``dof`` infinite). The feature weights are fitted by maximum a
         posteriori under the t likelihood either way when True (robust to gross misses).
+    n_groups : int
+        Mondrian conformal step (module docstring): this many groups at training quantiles of
+        ``eta``, each with its own ``k`` and ``dof`` (fewer when a group would hold fewer than
+        ``min_group`` fruits); 1: the global step only.
     """
     r = np.asarray(residuals, float)
     V = np.asarray(base_cov, float)
@@ -332,22 +394,45 @@ def fit_scale_model(
     s1 = np.exp(model.log_std(X))
     bias = np.asarray(model.bias_mm)
 
+    k, dof = _conformal(r, V, bias, s1, level, heavy_tails)
+    model = dataclasses.replace(model, k=k, dof=dof)
+    n_groups = int(min(n_groups, n // max(int(min_group), 1)))
+    if n_groups <= 1:
+        return model
+    eta = model.eta(X)
+    edges = np.quantile(eta, np.arange(1, n_groups) / n_groups)
+    g = np.searchsorted(edges, eta, side="right")
+    ks, dofs = zip(
+        *(_conformal(r[g == j], V[g == j], bias, s1[g == j], level, heavy_tails)
+          for j in range(n_groups)),
+        strict=True,
+    )  # fmt: skip
+    return dataclasses.replace(model, group_edges=tuple(edges), group_k=ks, group_dof=dofs)
+
+
+def _conformal(
+    r: np.ndarray, V: np.ndarray, bias: np.ndarray, s1: np.ndarray, level: float, heavy: bool
+) -> tuple[float, float]:
+    """``(k, dof)`` of the two-level conformal step on these fruits: ``k`` makes the ``level``
+    coverage (finite-sample corrected: ``ceil((n + 1) level) / n``, at most 1) exact; ``dof``
+    (the shape of the tails, ``heavy``) brings the 50 % region's coverage nearest 50 %."""
+    n = len(r)
+    target = min(math.ceil((n + 1) * level) / n, 1.0)
+
     def coverage(k: float, nu: float, q: float) -> float:
         return float(np.mean(mahalanobis2_local(r, V, bias, k * s1) <= radius2(q, nu)))
 
-    def solve_k(nu: float, q: float) -> float:
+    def solve_k(nu: float) -> float:
         lo, hi = 0.02, 1.0
-        while coverage(hi, nu, q) < q and hi < 256:
+        while coverage(hi, nu, level) < target and hi < 256:
             hi *= 2.0
         for _ in range(40):
             mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if coverage(mid, nu, q) < q else (lo, mid)
+            lo, hi = (mid, hi) if coverage(mid, nu, level) < target else (lo, mid)
         return hi
 
-    if not heavy_tails:
-        return dataclasses.replace(model, k=float(solve_k(math.inf, level)))
-    # two-level conformal step: ``k`` makes the ``level`` coverage exact; ``dof`` (the shape of
-    # the tails) is chosen so that the 50 % region's coverage is as close to 50 % as it gets
+    if not heavy:
+        return float(solve_k(math.inf)), math.inf
     grid = [math.inf, *list(np.exp(np.linspace(math.log(200.0), math.log(_MIN_DOF), 40)))]
-    best = min(grid, key=lambda nu: abs(coverage(solve_k(nu, level), nu, 0.5) - 0.5))
-    return dataclasses.replace(model, k=float(solve_k(best, level)), dof=float(best))
+    best = min(grid, key=lambda nu: abs(coverage(solve_k(nu), nu, 0.5) - 0.5))
+    return float(solve_k(best)), float(best)

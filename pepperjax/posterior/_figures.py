@@ -12,7 +12,13 @@ from ..io import Measurement
 from ..pipeline import PoseEstimate
 from ._result import StemPosterior
 
-__all__ = ["corner_figure", "ellipsoid_pixels", "region_figure", "reliability_figure"]
+__all__ = [
+    "corner_figure",
+    "ellipsoid_pixels",
+    "region_figure",
+    "reliability_figure",
+    "touch_tradeoff_figure",
+]
 
 _LEVELS_CURVE = tuple(float(q) for q in np.round(np.arange(0.05, 1.0, 0.05), 2))
 
@@ -140,6 +146,40 @@ def reliability_figure(ev: pd.DataFrame, path: str | Path, title: str = "") -> P
         ax.set_xlim(0, 1)
         ax.set_ylim(0, 1)
         ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def touch_tradeoff_figure(
+    curves: pd.DataFrame, points: pd.DataFrame, path: str | Path, title: str = ""
+) -> Path:
+    """Share of fruits sent to a touch check vs share of misses caught, one panel per CPD
+    method, one curve per ranking score (``curves``: ``cpd_method, score, sent, caught``); the
+    chosen rules' operating points (``points``: ``cpd_method, rule, sent_to_check,
+    misses_caught``) and the target corner (<= 35 % sent, >= 90 % caught)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    methods = sorted(curves["cpd_method"].unique())
+    fig, axes = plt.subplots(1, len(methods), figsize=(5.0 * len(methods), 4.6), squeeze=False)
+    for ax, mth in zip(axes[0], methods, strict=True):
+        ax.fill_between([0, 0.35], [0.9, 0.9], [1.0, 1.0], color="0.85", label="target")
+        for sc, g in curves[curves["cpd_method"] == mth].groupby("score"):
+            ax.plot(g["sent"], g["caught"], lw=1.5, label=str(sc))
+        for r in points[points["cpd_method"] == mth].itertuples():
+            ax.plot(r.sent_to_check, r.misses_caught, "o", ms=6, label=f"rule: {r.rule}")
+        ax.plot([0, 1], [0, 1], "k:", lw=1)
+        ax.set_title(f"{mth} CPD" + (f" - {title}" if title else ""))
+        ax.set_xlabel("share of fruits sent to a touch check")
+        ax.set_ylabel("share of misses (> capture radius) caught")
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0, 1.02)
+        ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)

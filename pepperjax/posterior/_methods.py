@@ -113,11 +113,12 @@ def _robot_cutting_point(reference: Transform | None, model: TruncatedCone, delt
 
 
 def _terms(discrepancy: Discrepancy | ScaleModel, features: np.ndarray):
+    """``((bias, std), dof)`` of the term for one fruit's features."""
     if isinstance(discrepancy, ScaleModel):
-        idx = [FEATURES.index(n) for n in discrepancy.features]
-        return discrepancy.terms(features[idx])
+        x = features[[FEATURES.index(n) for n in discrepancy.features]]
+        return discrepancy.terms(x), float(discrepancy.dof_of(x))
     if isinstance(discrepancy, Discrepancy):
-        return discrepancy.terms()
+        return discrepancy.terms(), discrepancy.dof
     raise InputError(
         "discrepancy", type(discrepancy).__name__, "must be a Discrepancy or a ScaleModel"
     )
@@ -213,6 +214,7 @@ def stem_posterior(
         feats = evidence_features(
             pts, problem, theta, point_estimate=pe, cp=cp, cp_cov=cp_cov, context=context
         )
+        term, dof = _terms(discrepancy, feats)
         diag = Diagnostics(
             status=status, map_steps=steps, n_steps=steps, seconds=time.perf_counter() - t_start
         )
@@ -221,8 +223,8 @@ def stem_posterior(
             point_estimate=pe,
             axis_mean=axis,
             local=np.asarray(local_frame(jnp.asarray(axis))),
-            discrepancy=_terms(discrepancy, feats),
-            dof=discrepancy.dof,
+            discrepancy=term,
+            dof=dof,
             features=feats,
             capture_radius=capture_radius,
             platform=platform,
@@ -256,6 +258,7 @@ def stem_posterior(
         cp_cov=np.cov(ch.cp, rowvar=False),
         context=context,
     )
+    term, dof = _terms(discrepancy, feats)
     diag = Diagnostics(
         status=ch.status,
         n_steps=method.n_steps,
@@ -271,8 +274,8 @@ def stem_posterior(
         point_estimate=pe,
         axis_mean=ch.axis_mean,
         local=np.asarray(local_frame(jnp.asarray(ch.axis_mean))),
-        discrepancy=_terms(discrepancy, feats),
-        dof=discrepancy.dof,
+        discrepancy=term,
+        dof=dof,
         features=feats,
         capture_radius=capture_radius,
         platform=platform,
