@@ -19,11 +19,12 @@ Stages, each a pure function:
 6. :func:`equalize` — equal target and model point counts, by random deletion (the thesis) or by
    keeping both masks.
 
-Gridding and equal counts (``experiments/gridding_study.py``, its docstring has the numbers):
-the defaults are ``method="linear"`` (natural neighbour, the thesis's choice, is no better on
-synthetic cone scans: +0.3 mm cutting-point error for rigid CPD, +0.1 mm for affine, and ~100x
-slower) and ``mode="mask"`` (random deletion gives the same error within +-0.05 mm, but is random
-and discards measured points).
+Gridding and equal counts (``docs/gridding.md``: a ``pepperjax sweep`` over
+``cloud.interpolation`` and ``cloud.equalize`` on the twin's angle test): the defaults are
+``method="linear"`` (natural neighbour, the thesis's choice, is no better: paired differences of
++0.05 mm for rigid CPD and +0.24 mm for affine, within one standard error, and ~40x slower) and
+``mode="mask"`` (random deletion gives the same error within +0.04 mm, but is random and discards
+measured points).
 
 All lengths are mm, angles rad. Pixel coordinates are 0-based ``(column, row)``.
 """
@@ -450,9 +451,8 @@ def grid_surface(
     The natural-neighbour candidates on PyPI: ``naturalneighbor`` (0.2.1, 2018, unmaintained, a
     3-D discrete approximation), ``natinterp3d`` (3-D), MetPy (1.7, maintained; a 2-D Sibson
     implementation, pure Python per lattice node). MetPy is the one that matches the thesis's
-    2-D ``scatteredInterpolant``; it is optional and not the default (see
-    ``experiments/gridding_study.py``: no gain in cutting-point error over ``"linear"``, 5 s
-    against 15-60 ms per 50 x 50 grid).
+    2-D ``scatteredInterpolant``; it is optional and not the default (``docs/gridding.md``: no
+    gain in cutting-point error over ``"linear"``, about 40x slower per 50 x 50 grid).
     """
     from scipy.interpolate import (
         LinearNDInterpolator,
@@ -531,7 +531,7 @@ def equalize(
         random until both have ``min(sum(t_mask), sum(m_mask))``; the arrays keep their shapes
         and the dropped points are masked out (so the result is jit/vmap-friendly and identical
         to deleting them for a masked CPD). ``"mask"``: the inputs unchanged (CPD uses the masks;
-        the default, see ``experiments/gridding_study.py``).
+        the default, see ``docs/gridding.md``).
 
     Returns
     -------
