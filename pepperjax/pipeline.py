@@ -336,7 +336,11 @@ def _finish(est: PoseEstimate, result: Any, cfg: PipelineConfig, clock: _Clock) 
         est.status = Status.FIT_FAILED
         est.reason = f"CPD: {cpd.SolverCode.name(code)}"
         return est
-    s = stem.estimate_stem(result.transform, cfg.model, cfg.delta_mm)
+    model, fit = cfg.model, result.transform
+    if hasattr(model, "refine"):  # a model fitted with the pose from CPD's start (shapes)
+        model, fit = model.refine(fit, *est.target)
+        clock.lap("shape")
+    s = stem.estimate_stem(fit, model, cfg.delta_mm)
     est.cutting_point = np.asarray(s.cutting_point, float)
     est.top_centre = np.asarray(s.top_centre, float)
     est.axis = np.asarray(s.axis, float)

@@ -51,6 +51,7 @@ __all__ = [
     "SimulateConf",
     "StabilityTaskConf",
     "StemConf",
+    "SuperellipsoidConf",
     "SweepTaskConf",
     "register",
 ]
@@ -130,6 +131,26 @@ class HalfEllipsoidConf:
     _target_: str = "pepperjax.models.HalfEllipsoid"
     radius: float = 18.0
     length: float = 80.0
+    grid: int = 50
+    delta: float = 10.0
+
+
+@dataclass
+class SuperellipsoidConf:
+    """The tapered superellipsoid fitted with the pose after CPD
+    (:func:`pepperjax.shapes.superellipsoid_model`): the prior-mean shape (mm; exponents and
+    taper unitless) and the fit's noise, Cauchy scale (mm) and effective point count."""
+
+    _target_: str = "pepperjax.shapes.superellipsoid_model"
+    a: float = 16.76
+    b: float = 17.83
+    length: float = 86.41
+    e1: float = 0.478
+    e2: float = 1.121
+    taper: float = 0.346
+    noise_mm: float = 2.0
+    loss_scale_mm: float = 3.0
+    n_eff: float = 100.0
     grid: int = 50
     delta: float = 10.0
 
@@ -321,3 +342,4 @@ def register() -> None:
     cs.store(group="piezo_task", name="base_detect", node=DetectTaskConf)
     cs.store(group="model", name="base_cone", node=ConeConf)
     cs.store(group="model", name="base_half_ellipsoid", node=HalfEllipsoidConf)
+    cs.store(group="model", name="base_superellipsoid", node=SuperellipsoidConf)

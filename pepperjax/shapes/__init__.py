@@ -2,18 +2,33 @@
 
 Public API: :class:`Superellipsoid` (a tapered superellipsoid behind the
 :class:`pepperjax.models.FruitModel` protocol), :func:`fit_shape_pose` (shape and pose by a robust
-least-squares fit started from CPD) with its :class:`ShapePrior` and :class:`JointFit`, and the
-shape coordinates :func:`shape_coords` / :func:`shape_from_coords`.
+least-squares fit started from CPD) with its :class:`ShapePrior` and :class:`JointFit`, the shape
+coordinates :func:`shape_coords` / :func:`shape_from_coords`, the pipeline model
+:class:`JointSuperellipsoid` (built by :func:`superellipsoid_model`, the ``model=superellipsoid``
+config) with the twin population's prior :data:`TWIN_PRIOR` (:func:`population_prior`,
+:func:`fruit_surface_samples`).
 """
 
 from ._joint import JointFit, ShapePrior, fit_shape_pose, shape_coords, shape_from_coords
+from ._model import (
+    TWIN_PRIOR,
+    JointSuperellipsoid,
+    fruit_surface_samples,
+    population_prior,
+    superellipsoid_model,
+)
 from ._superellipsoid import Superellipsoid
 
 __all__ = [
+    "TWIN_PRIOR",
     "JointFit",
+    "JointSuperellipsoid",
     "ShapePrior",
     "Superellipsoid",
     "fit_shape_pose",
+    "fruit_surface_samples",
+    "population_prior",
     "shape_coords",
     "shape_from_coords",
+    "superellipsoid_model",
 ]

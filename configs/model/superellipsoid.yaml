@@ -1,0 +1,18 @@
+# Tapered superellipsoid (pepperjax.shapes.superellipsoid_model): CPD registers the prior-mean shape,
+# then shape and pose are fitted together (robust least squares from CPD's start). The shape values
+# are the mean of the twin population's fitted shapes (pepperjax.shapes.TWIN_PRIOR; semi-axes and
+# length in mm, exponents and taper unitless); docs/fruit_models.md.
+defaults:
+  - base_superellipsoid   # _target_: pepperjax.shapes.superellipsoid_model
+  - _self_
+a: 16.76          # depth semi-axis at mid-length, mm
+b: 17.83          # lateral semi-axis at mid-length, mm
+length: 86.41     # tip to stem end, mm
+e1: 0.478         # squareness along the axis (1: elliptic, < 1: flatter ends)
+e2: 1.121         # squareness of the cross-section
+taper: 0.346      # cross-section scale 1 - taper at the tip, 1 + taper at the stem end
+noise_mm: 2.0     # point noise of the fit, mm
+loss_scale_mm: 3.0  # Cauchy loss scale, mm
+n_eff: 100.0      # effective number of independent points of a grid
+grid: 50
+delta: 10.0       # cutting point distance above the fruit top, mm

@@ -1,0 +1,201 @@
+r"""The superellipsoid as a pipeline model: CPD on the prior-mean shape, then shape and pose.
+
+:class:`JointSuperellipsoid` is a :class:`pepperjax.models.FruitModel` (its frame, grid and
+distance are those of the prior-mean :class:`Superellipsoid`, so CPD registers it as it registers
+the cone) with one more method, :meth:`JointSuperellipsoid.refine`: the pipeline calls it with
+CPD's transform and the gridded target and uses the fitted shape and rigid pose it returns for
+the cutting point (eq. 3-22..3-24 with the fitted shape's top, ``s = 1``).
+
+Shape prior (:data:`TWIN_PRIOR`): the mean and spread of the superellipsoids fitted, pose fixed
+in frame F, to dense surface samples of 40 fruits of the digital twin's population (20 ``piman``
+and 20 ``bell`` shapes of :func:`pepperjax.sim.fruits.sample_population`, keys 1000 and 1001,
+not the seeds of any test set); see :func:`population_prior`. It stands in for published pepper
+dimensions, which this package does not have as shape parameters.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from jaxtyping import Array, ArrayLike, Bool, Float
+
+from .._errors import InputError
+from ..geometry import Transform
+from ._joint import ShapePrior, _cauchy_residual, fit_shape_pose, shape_coords, shape_from_coords
+from ._superellipsoid import Superellipsoid
+
+__all__ = ["TWIN_PRIOR", "JointSuperellipsoid", "fruit_surface_samples", "population_prior",
+           "superellipsoid_model"]
+
+# population_prior(twin population, see the module docstring; docs/fruit_models.md has the
+# command); order of shape_coords: log a, log b, log length, logit e1, logit e2, atanh taper.
+# Mean shape: a 16.8, b 17.8, length 86.4 mm, e1 0.48, e2 1.12, taper 0.35.
+TWIN_PRIOR = ShapePrior(
+    mean=jnp.array([2.819, 2.881, 4.459, -1.393, 0.149, 0.405]),
+    sd=jnp.array([0.133, 0.144, 0.103, 0.312, 1.096, 0.2]),
+)
+
+
+class JointSuperellipsoid(eqx.Module):
+    """A superellipsoid model whose shape is fitted with the pose after CPD (module docstring).
+
+    Parameters
+    ----------
+    prior : ShapePrior
+        Shape prior; its mean is the shape CPD registers.
+    noise_mm, loss_scale_mm, n_eff : float
+        See :func:`pepperjax.shapes.fit_shape_pose`.
+    """
+
+    prior: ShapePrior
+    noise_mm: float = eqx.field(static=True, default=2.0)
+    loss_scale_mm: float = eqx.field(static=True, default=3.0)
+    n_eff: float = eqx.field(static=True, default=100.0)
+
+    @property
+    def mean(self) -> Superellipsoid:
+        """The prior-mean shape."""
+        return self.prior.model
+
+    @property
+    def top_centre(self) -> Float[Array, " 3"]:
+        return self.mean.top_centre
+
+    @property
+    def axis(self) -> Float[Array, " 3"]:
+        return self.mean.axis
+
+    @property
+    def length(self) -> Float[Array, ""]:
+        return self.mean.length
+
+    def grid(self, n: int) -> tuple[Float[Array, "N 3"], Bool[Array, " N"]]:
+        """The prior-mean shape's grid (:meth:`Superellipsoid.grid`)."""
+        return self.mean.grid(n)
+
+    def surface_distance(self, points: Float[ArrayLike, "N 3"]) -> Float[Array, " N"]:
+        """The prior-mean shape's visible-half distance (:meth:`Superellipsoid.surface_distance`).
+        """
+        return self.mean.surface_distance(points)
+
+    def refine(
+        self, transform: Transform, X: Float[ArrayLike, "N 3"], x_mask: Bool[ArrayLike, " N"]
+    ) -> tuple[Superellipsoid, Transform]:
+        """Shape and rigid pose fitted to ``X`` from CPD's ``transform`` of :attr:`mean`.
+
+        Returns ``(model, transform)`` for :func:`pepperjax.stem.estimate_stem`. A fit that did not
+        converge keeps its last iterate (finite, the stem stage checks it); the solver's flag is
+        not lost: :func:`pepperjax.shapes.fit_shape_pose` returns it.
+        """
+        fit = fit_shape_pose(
+            jnp.asarray(X, jnp.float32), transform, self.prior, x_mask=x_mask,
+            noise_mm=self.noise_mm, loss_scale_mm=self.loss_scale_mm, n_eff=self.n_eff,
+        )  # fmt: skip
+        return fit.model, fit.transform
+
+
+def superellipsoid_model(
+    a: float | None = None,
+    b: float | None = None,
+    length: float | None = None,
+    e1: float | None = None,
+    e2: float | None = None,
+    taper: float | None = None,
+    sd_size: float | None = None,
+    sd_shape: float | None = None,
+    noise_mm: float = 2.0,
+    loss_scale_mm: float = 3.0,
+    n_eff: float = 100.0,
+) -> JointSuperellipsoid:
+    """A :class:`JointSuperellipsoid` from flat settings (the ``model=superellipsoid`` config).
+
+    Shape values left None take :data:`TWIN_PRIOR`'s mean; ``sd_size`` (of ``log a, log b,
+    log length``) and ``sd_shape`` (of the exponents' and taper's coordinates) override its
+    spread.
+    """
+    given = {"a": a, "b": b, "length": length, "e1": e1, "e2": e2, "taper": taper}
+    base = TWIN_PRIOR.model
+    values = {k: (float(getattr(base, k)) if v is None else v) for k, v in given.items()}
+    mean = shape_coords(Superellipsoid(**values))  # range-checks the given values
+    sd = np.asarray(TWIN_PRIOR.sd, np.float32).copy()
+    for sl, v, name in ((slice(0, 3), sd_size, "sd_size"), (slice(3, 6), sd_shape, "sd_shape")):
+        if v is not None:
+            if not (np.isfinite(v) and v > 0):
+                raise InputError(name, v, "must be a positive finite number")
+            sd[sl] = v
+    return JointSuperellipsoid(ShapePrior(mean, jnp.asarray(sd)), float(noise_mm),
+                               float(loss_scale_mm), float(n_eff))
+
+
+def fruit_surface_samples(fruit: Any, spacing_mm: float = 1.5, n_max: int = 3000,
+                          seed: int = 0) -> np.ndarray:
+    """Points on a twin :class:`pepperjax.sim.fruits.Fruit`'s surface (its frame, mm).
+
+    Lattice points within one spacing of the surface, projected onto it along the SDF's
+    gradient (twice), kept where ``|sdf| < 0.05`` mm, at most ``n_max`` (a random subset).
+    """
+    sdf = fruit.prepared()
+    L = float(fruit.length)
+    r = float(fruit.max_radius) + 3.0
+    g = np.arange(-r, r, spacing_mm)
+    zz = np.arange(-3.0, L + 3.0, spacing_mm)
+    P = np.stack(np.meshgrid(g, g, zz, indexing="ij"), -1).reshape(-1, 3).astype(np.float32)
+    f = jax.jit(jax.vmap(sdf.sdf_local))
+    gf = jax.jit(jax.vmap(jax.grad(sdf.sdf_local)))
+    d = np.asarray(f(P))
+    P = P[np.abs(d) < spacing_mm]
+    for _ in range(2):
+        d, gr = np.asarray(f(P)), np.asarray(gf(P))
+        P = P - (d / np.maximum((gr * gr).sum(1), 1e-12))[:, None] * gr
+    P = P[np.abs(np.asarray(f(P))) < 0.05]
+    rng = np.random.default_rng(seed)
+    if len(P) > n_max:
+        P = P[rng.choice(len(P), n_max, replace=False)]
+    return P
+
+
+def _shape_residuals(z: Array, args: tuple) -> Array:
+    Q, c = args
+    m = shape_from_coords(z)
+    return _cauchy_residual(jax.vmap(m._signed_one)(Q), c)
+
+
+@eqx.filter_jit
+def _fit_shape(Q: Array, z0: Array) -> Array:
+    solver = optx.LevenbergMarquardt(rtol=1e-5, atol=1e-5)
+    sol = optx.least_squares(_shape_residuals, solver, z0, args=(Q, 3.0), max_steps=200,
+                             throw=False)
+    return sol.value
+
+
+def population_prior(fruits: Sequence[Any], *, sd_floor: Sequence[float] | None = None
+                     ) -> tuple[ShapePrior, np.ndarray]:
+    """Mean and spread of the superellipsoids fitted to fruits (frame F, pose fixed).
+
+    Parameters
+    ----------
+    fruits : sequence of :class:`pepperjax.sim.fruits.Fruit`
+        At the identity pose (their frame F: tip at 0, stem end at ``length`` on ``z``).
+    sd_floor : (6,), optional
+        Lower bounds of the spread (default 0.05 for the sizes, 0.2 for the shape coordinates).
+
+    Returns
+    -------
+    (ShapePrior, coords (n, 6))
+        The prior and the fitted coordinates of every fruit.
+    """
+    z0 = shape_coords(Superellipsoid())
+    coords = []
+    for fr in fruits:
+        Q = jnp.asarray(fruit_surface_samples(fr))
+        coords.append(np.asarray(_fit_shape(Q, z0)))
+    Z = np.stack(coords)
+    floor = np.asarray(sd_floor if sd_floor is not None else [0.05] * 3 + [0.2] * 3)
+    sd = np.maximum(Z.std(axis=0, ddof=1), floor)
+    return ShapePrior(jnp.asarray(Z.mean(axis=0), jnp.float32), jnp.asarray(sd, jnp.float32)), Z
