@@ -97,10 +97,11 @@ def settings_from_mapping(values: Mapping[str, Any] | None) -> StudySettings:
     :class:`~pepperjax.InputError` naming it."""
     d = dict(values or {})
     flat: dict[str, Any] = {}
-    for k, v in dict(d.pop("lab", None) or {}).items():
-        flat[k] = v
-    for k, v in dict(d.pop("timing", None) or {}).items():
-        flat[{"enabled": "timing", "seed": "timing_seed"}.get(k, k)] = v
+    if isinstance(d.get("lab"), Mapping):
+        flat.update(d.pop("lab"))
+    if isinstance(d.get("timing"), Mapping):  # a section; ``timing: false`` is the flat key
+        for k, v in d.pop("timing").items():
+            flat[{"enabled": "timing", "seed": "timing_seed"}.get(k, k)] = v
     flat.update(d)
     known = {f.name for f in dataclasses.fields(StudySettings)}
     for k in flat:

@@ -172,6 +172,7 @@ def test_settings_and_pipeline_options_refuse_unknown_keys():
     s = study.settings_from_mapping({"lab": {"repeats": 3, "rigs": ["thesis"]},
                                      "timing": {"enabled": False}})  # fmt: skip
     assert s.repeats == 3 and s.rigs == ("thesis",) and not s.timing
+    assert not study.settings_from_mapping({"timing": False}).timing
     with pytest.raises(InputError, match="repeatz"):
         study.settings_from_mapping({"lab": {"repeatz": 3}})
     with pytest.raises(InputError, match="rigs"):
