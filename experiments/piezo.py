@@ -36,12 +36,7 @@ from pepperjax import touch as T
 from pepperjax.config import piezo_spec, to_plain
 from pepperjax.sim import piezo as sp
 from pepperjax.touch import figures as F
-from pepperjax.touch.study import (
-    THESIS_PIEZO,
-    stability_study,
-    stem_drops,
-    thresholds_summary,
-)
+from pepperjax.touch.study import THESIS_PIEZO, detect_study, stability_study, sweep_study
 
 log = logging.getLogger("pepperjax.piezo")
 
@@ -91,7 +86,7 @@ def _load_packets(cfg: Any, timeline_fn) -> tuple[T.Packets, dict]:
     return pk, {"source": "sim", "level": "packets", "spec": spec}
 
 
-def energies_of(packets: T.Packets, meta: dict) -> np.ndarray:
+def _energies_of(packets: T.Packets, meta: dict) -> np.ndarray:
     """The energies the twin drew directly, else eq. 4-10 of every packet."""
     return meta["energies"] if "energies" in meta else T.packet_energies(packets)
 
@@ -111,21 +106,18 @@ def _sweep(cfg: Any) -> dict:
     pk, meta = _load_packets(
         cfg, lambda k, spec: sp.sweep_timeline(grid, n_repeats=reps, period_s=period)
     )
-    e = energies_of(pk, meta)
-    freqs, table = T.sweep_table(pk.drive_frequency_hz, e)
+    e = _energies_of(pk, meta)
+    st = sweep_study(pk.drive_frequency_hz, e, fit=bool(cfg.piezo_task.fit),
+                     n_fit_modes=int(cfg.piezo_task.n_fit_modes))  # fmt: skip
+    freqs, table, peaks, choice, fit = st
     mean, std = table.mean(axis=0), table.std(axis=0, ddof=1)
-    peaks = T.sweep_peaks(freqs, table)
-    choice = T.choose_drive_frequency(freqs, table)
     df = pd.DataFrame({"freq_hz": freqs, "mean": mean, "std": std})
     for r in range(table.shape[0]):
         df[f"rep{r}"] = table[r]
     df.to_csv("sweep.csv", index=False, float_format="%.3f")
     pd.DataFrame(peaks._asdict()).to_csv("peaks.csv", index=False, float_format="%.4f")
 
-    n_fit = min(cfg.piezo_task.n_fit_modes, peaks.freq_hz.size)
-    fit = None
-    if cfg.piezo_task.fit and n_fit > 0:
-        fit = T.fit_modes(freqs, table, np.sort(peaks.freq_hz[:n_fit]))
+    if fit is not None:
         pd.DataFrame({"freq_hz": fit.freq_hz, "q": fit.q, "gain": fit.gain}).to_csv(
             "modes_fit.csv", index=False, float_format="%.4f"
         )
@@ -172,7 +164,7 @@ def _stability(cfg: Any) -> dict:
                 runs.append((None, np.asarray(sp.simulate_energies(sub, spec, key=ki))))
             else:
                 p = sp.simulate_packets(sub, spec, key=ki)
-                runs.append((p.samples[0], energies_of(p, {})))
+                runs.append((p.samples[0], _energies_of(p, {})))
         drive = np.repeat(cands, n_runs * n_pk)
         e = np.concatenate([r[1] for r in runs])
         run_id = np.tile(np.repeat(np.arange(n_runs), n_pk), len(cands))
@@ -180,7 +172,7 @@ def _stability(cfg: Any) -> dict:
         meta = {"source": "sim", "level": lvl}
     else:
         pk, meta = _load_packets(cfg, None)
-        e = energies_of(pk, meta)
+        e = _energies_of(pk, meta)
         drive = pk.drive_frequency_hz
         run_id = pk.truth.trial if pk.truth is not None else np.zeros(len(pk), np.int32)
         cands = [float(x) for x in np.unique(drive)]
@@ -227,16 +219,16 @@ def _detect(cfg: Any) -> dict:
 
     t0 = time.perf_counter()
     pk, meta = _load_packets(cfg, timeline)
-    e = energies_of(pk, meta)
+    e = _energies_of(pk, meta)
     if pk.truth is None:
         raise DataError("detect needs a log with the /piezo/truth topic (kind, trial, recalibrate)")
     period = float(np.median(np.diff(pk.stamp_s))) if len(pk) > 1 else period
     det = _detector_kw(cfg, period)
-    roc, traces = T.detection_roc(e, pk.truth, thresholds, period_s=period, detector=det)
+    roc, traces, summ, dd = detect_study(
+        e, pk.truth, thresholds=thresholds, report=report, period_s=period, detector=det
+    )
     roc.to_csv("roc.csv", index=False, float_format="%.5f")
-    summ = thresholds_summary(roc, report)
     summ.to_csv("detect_summary.csv", index=False, float_format="%.4f")
-    dd = stem_drops(e, pk.truth)
     dd.to_csv("stem_drops.csv", index=False, float_format="%.5f")
     F.plot_roc(roc, report, "fig_roc.png")
     ref = int(np.argmin(np.abs(thresholds - 0.065)))

@@ -58,7 +58,7 @@ def run(cfg: Any) -> dict[str, Any]:
         figures.error_heatmaps(rows, out / "fig_3_12_heatmaps.png")
         figures.error_vs_inclination(rows, out / "fig_3_13_inclination.png")
         figures.fit_views(res.estimates, pcfg.model, pcfg.grid, out, res.measurements)
-    metrics = ev.summarize(rows, limits)
+    metrics = ev.summarize(rows, limits=limits)
     wall = time.perf_counter() - t0
     n = len(res.measurements)
     metrics["_run"] = {"wall_s": wall, "n_measurements": n, "grid": int(cfg.model.grid)}

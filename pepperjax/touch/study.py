@@ -1,5 +1,9 @@
 """The piezo sensor's studies of thesis §4.4.5 as functions of packet energies and their truth.
 
+* :func:`sweep_study` -- the frequency response (Fig. 4-23): the sweep table, its peaks, the
+  drive frequency chosen by stability across the repeats and, optionally, the fitted modes;
+* :func:`detect_study` -- the detector over a session with truth: ROC, the report thresholds,
+  stem drops;
 * :func:`stability_study` -- long runs at candidate drive frequencies (Fig. 4-24): coefficient
   of variation and drift per run, the drive frequency with the smallest mean CV;
 * :func:`stem_drops` -- the relative energy drop of each stem contact against the free,
@@ -12,15 +16,28 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
 
+from .fitting import fit_modes
 from .log import STEM, PacketTruth
-from .signal import stability_stats
+from .scoring import detection_roc, sweep_table
+from .signal import choose_drive_frequency, stability_stats, sweep_peaks
 
-__all__ = ["THESIS_PIEZO", "StabilityStudy", "stability_study", "stem_drops", "thresholds_summary"]
+__all__ = [
+    "THESIS_PIEZO",
+    "DetectStudy",
+    "StabilityStudy",
+    "SweepStudy",
+    "detect_study",
+    "stability_study",
+    "stem_drops",
+    "sweep_study",
+    "thresholds_summary",
+]
 
 #: The thesis's piezo figures (§4.4.5): resonances, stability (std/mean) at the two candidate
 #: drives, drift over 10 minutes, and the stem-contact drop over 25 stems.
@@ -105,3 +122,56 @@ def stem_drops(energies: np.ndarray, truth: PacketTruth) -> pd.DataFrame:
 def thresholds_summary(roc: pd.DataFrame, report: list[float]) -> pd.DataFrame:
     """The rows of a detection ROC at the thresholds in ``report`` (relative drops)."""
     return roc[np.isin(roc["threshold"].round(6), np.round(report, 6))]
+
+
+class SweepStudy(NamedTuple):
+    """``freqs_hz`` (F,) and ``table`` (R, F) of the sweep (one row per repeat), its ``peaks``,
+    the drive ``choice`` (:func:`~pepperjax.touch.choose_drive_frequency`) and the fitted modes
+    (``fit``, None when not asked for or with no peak)."""
+
+    freqs_hz: np.ndarray
+    table: np.ndarray
+    peaks: Any
+    choice: Any
+    fit: Any
+
+
+def sweep_study(
+    drive_hz: np.ndarray, energies: np.ndarray, *, fit: bool = True, n_fit_modes: int = 6
+) -> SweepStudy:
+    """The frequency-response test of Fig. 4-23 from a stream of packets at repeated drive
+    frequencies: the table, its peaks, the drive chosen by stability across the repeats, and the
+    resonance modes (eq. 4-7) fitted at the ``n_fit_modes`` highest peaks."""
+    freqs, table = sweep_table(drive_hz, energies)
+    peaks = sweep_peaks(freqs, table)
+    choice = choose_drive_frequency(freqs, table)
+    n_fit = min(int(n_fit_modes), peaks.freq_hz.size)
+    modes = fit_modes(freqs, table, np.sort(peaks.freq_hz[:n_fit])) if fit and n_fit > 0 else None
+    return SweepStudy(freqs, table, peaks, choice, modes)
+
+
+class DetectStudy(NamedTuple):
+    """``roc`` (one row per threshold), the detector ``traces`` per threshold, ``summary`` (the
+    report thresholds, :func:`thresholds_summary`) and the stem ``drops`` (:func:`stem_drops`)."""
+
+    roc: pd.DataFrame
+    traces: Any
+    summary: pd.DataFrame
+    drops: pd.DataFrame
+
+
+def detect_study(
+    energies: np.ndarray,
+    truth: PacketTruth,
+    *,
+    thresholds: Sequence[float],
+    report: Sequence[float],
+    period_s: float,
+    detector: Mapping[str, Any],
+) -> DetectStudy:
+    """The detector over a session with truth (§4.4.5): its ROC over the union of
+    ``thresholds`` and ``report``, the figures at the ``report`` thresholds, the stem drops."""
+    th = np.unique(np.concatenate([np.asarray(thresholds, float), np.asarray(report, float)]))
+    roc, traces = detection_roc(energies, truth, th, period_s=period_s, detector=detector)
+    summary = thresholds_summary(roc, [float(x) for x in report])
+    return DetectStudy(roc, traces, summary, stem_drops(energies, truth))
