@@ -27,6 +27,7 @@ def run(cfg: Any) -> dict[str, Any]:
     if len(rows):
         rows["err_image_mm"] = ev.image_errors(rows, res.measurements)
     rows = ev.score_rows(rows)
+    rows = ev.template_rows(rows, res.estimates, res.measurements)  # Fig. 3-16's visual score
     ev.write_results(rows, out / "results.parquet", csv=False)
     summary, fails = ev.greenhouse_report(rows, out)
     if cfg.evaluation.get("figures", True):

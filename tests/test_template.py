@@ -72,3 +72,17 @@ def test_rows_score_unfitted_as_zero_and_pairs_count_like_the_thesis():
     assert sum(ev.THESIS_PAIRS.values()) == 107
     with pytest.raises(Exception, match="estimates"):
         ev.template_rows(rows, ests[:3], {})
+
+
+def test_summary_and_report_carry_the_template_score(tmp_path):
+    rows = pd.DataFrame(dict(
+        measurement_id=["a", "a", "b", "b"], method=["affine", "rigid"] * 2,
+        occlusion=["I", "I", "II", "II"], status=["ok"] * 4, err3d_m_mm=[5.0, 20.0, 5.0, 5.0],
+        score_template=[1.0, 0.5, 1.0, 1.0],
+    ))  # fmt: skip
+    summary, _ = ev.greenhouse_report(ev.score_rows(rows), tmp_path)
+    allrows = summary[summary["occlusion"] == "all"].set_index("method")
+    assert allrows.loc["affine", "mean_score_template"] == 1.0
+    assert allrows.loc["rigid", "mean_score_template"] == 0.75
+    md = (tmp_path / "greenhouse.md").read_text()
+    assert "visual template" in md and "| ours | 1 | 1 | 0 | 0 |" in md

@@ -116,5 +116,7 @@ def greenhouse_summary(rows: pd.DataFrame) -> pd.DataFrame:
             }
             if "score_image" in h.columns:
                 rec["mean_score_image"] = float(h["score_image"].mean())
+            if "score_template" in h.columns:  # the thesis's visual score (Fig. 3-16)
+                rec["mean_score_template"] = float(h["score_template"].mean())
             recs.append(rec)
     return pd.DataFrame(recs)

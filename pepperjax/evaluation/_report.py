@@ -175,6 +175,14 @@ def greenhouse_report(rows: pd.DataFrame, out: str | Path) -> tuple[pd.DataFrame
         to_markdown(summary, floatfmt=".2f"),
         "\n### DBSCAN failures\n",
         to_markdown(fails),
+    ]
+    if "score_template" in rows.columns and set(rows["method"]) >= {"affine", "rigid"}:
+        from ._template import THESIS_PAIRS, method_pairs
+
+        pairs = pd.DataFrame([dict(count="ours", **method_pairs(rows)),
+                              dict(count="thesis", **THESIS_PAIRS)])  # fmt: skip
+        md += ["\n### Affine against rigid, visual template score (fruits)\n", to_markdown(pairs)]
+    md += [
         "\n### Thesis (real greenhouse, visual score)\n",
         "```\n" + json.dumps(THESIS_GREENHOUSE, indent=1) + "\n```",
     ]
