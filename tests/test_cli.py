@@ -150,6 +150,8 @@ def test_estimate_with_laplace_posterior_columns(tiny_angle_test, tmp_path):
             "dataset.limit=1",
             "cpd.method=rigid",
             "posterior=laplace",
+            "posterior.touch_rule={}",  # the P(capture) rule, one threshold (checked below)
+            "posterior.threshold_by_method={}",
             f"hydra.run.dir={out}",
             *FAST,
         ]

@@ -266,6 +266,15 @@ def test_miss_model_ranks_and_its_rule_minimizes_cost():
     hidden = post._replace(features=np.where(vis, 0.3, 0.8))
     assert not needs_touch_check(seen, 0.9, rule) and needs_touch_check(hidden, 0.9, rule)
     assert not needs_touch_check(hidden, 0.9)  # P(capture) = 1 without the rule
+    # a grouped term on one fruit: its group's factor and tails
+    grouped = ScaleModel(("visible_fraction", "extent"), (0, 0, 0), (1, 1, 1), (-1.0, 0.0),
+                         (0.7, 0.8), (0.2, 0.2), group_edges=(0.0,), group_k=(1.0, 3.0),
+                         group_dof=(5.0, 3.0))  # fmt: skip
+    gp = stem_posterior(pts, ref, model=cone, options=FAST, discrepancy=grouped)
+    x = gp.features[[FEATURES.index("visible_fraction"), FEATURES.index("extent")]]
+    g = int(grouped.group(x))
+    assert gp.dof == (5.0, 3.0)[g]
+    np.testing.assert_allclose(gp.discrepancy_std, grouped.terms(x)[1])
 
 
 def test_touch_curves_span_the_tradeoff():

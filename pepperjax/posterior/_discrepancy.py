@@ -185,14 +185,16 @@ class ScaleModel:
 
     def group(self, features: np.ndarray) -> np.ndarray:
         """Mondrian group of each fruit (``()`` or ``(N,)`` int; 0 without groups)."""
-        return np.searchsorted(np.asarray(self.group_edges), self.eta(features), side="right")
+        return np.asarray(
+            np.searchsorted(np.asarray(self.group_edges), self.eta(features), side="right")
+        )
 
     def _k_dof(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if not self.group_edges:
             shape = self.eta(features).shape
             return np.full(shape, self.k), np.full(shape, self.dof)
         g = self.group(features)
-        return np.asarray(self.group_k)[g], np.asarray(self.group_dof)[g]
+        return np.asarray(np.asarray(self.group_k)[g]), np.asarray(np.asarray(self.group_dof)[g])
 
     def log_std(self, features: np.ndarray) -> np.ndarray:
         """``log s`` (mm) for features ``(F,)`` or ``(N, F)``: shape ``(3,)`` or ``(N, 3)``."""
