@@ -164,8 +164,8 @@ def detect_study(
     energies: np.ndarray,
     truth: PacketTruth,
     *,
-    thresholds: Sequence[float],
-    report: Sequence[float],
+    thresholds: Sequence[float] | np.ndarray,
+    report: Sequence[float] | np.ndarray,
     period_s: float,
     detector: Mapping[str, Any],
 ) -> DetectStudy:
