@@ -48,9 +48,9 @@ def _build(name: str, cfg) -> list:
         built.append(simulate_settings(cfg))
     post = cfg.get("posterior")
     if post is not None:
-        from pepperjax.posterior import PosteriorSettings
+        from pepperjax.config import posterior_settings
 
-        built.append(PosteriorSettings.from_config(post))
+        built.append(posterior_settings(post))
     return built
 
 

@@ -17,8 +17,8 @@
 # products); a fruit is sent to a touch check when P(miss) > threshold (expected cost:
 # miss 10, check 1, on out-of-fold training predictions); threshold_by_method: the
 # P(capture) rule's thresholds (used only for a method without a touch_rule).
-method: emcee
-emcee:
+method:               # the strategy (pepperjax.posterior.Emcee), built from its _target_
+  _target_: pepperjax.posterior.Emcee
   n_walkers: 24
   n_steps: 1000
   burn: 300

@@ -20,8 +20,8 @@
 # products); a fruit is sent to a touch check when P(miss) > threshold (expected cost:
 # miss 10, check 1, on out-of-fold training predictions); threshold_by_method: the
 # P(capture) rule's thresholds (used only for a method without a touch_rule).
-method: laplace
-laplace:
+method:               # the strategy (pepperjax.posterior.Laplace), built from its _target_
+  _target_: pepperjax.posterior.Laplace
   max_steps: 256
 rig: thesis
 capture_radius_mm: 15.0
