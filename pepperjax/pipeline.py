@@ -338,7 +338,7 @@ def _finish(est: PoseEstimate, result: Any, cfg: PipelineConfig, clock: _Clock) 
         return est
     model, fit = cfg.model, result.transform
     if hasattr(model, "refine"):  # a model fitted with the pose from CPD's start (shapes)
-        model, fit = model.refine(fit, *est.target)
+        model, fit = model.refine(fit, est.points)
         clock.lap("shape")
     s = stem.estimate_stem(fit, model, cfg.delta_mm)
     est.cutting_point = np.asarray(s.cutting_point, float)

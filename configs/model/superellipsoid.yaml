@@ -12,7 +12,7 @@ e1: 0.478         # squareness along the axis (1: elliptic, < 1: flatter ends)
 e2: 1.121         # squareness of the cross-section
 taper: 0.346      # cross-section scale 1 - taper at the tip, 1 + taper at the stem end
 noise_mm: 2.0     # point noise of the fit, mm
-loss_scale_mm: 3.0  # Cauchy loss scale, mm
-n_eff: 100.0      # effective number of independent points of a grid
+loss_scale_mm: 1.5  # Cauchy loss scale, mm (chosen on the development set, seed 1)
+n_eff: 30.0       # effective number of independent cluster points (the prior's weight)
 grid: 50
 delta: 10.0       # cutting point distance above the fruit top, mm

@@ -149,8 +149,8 @@ class SuperellipsoidConf:
     e2: float = 1.121
     taper: float = 0.346
     noise_mm: float = 2.0
-    loss_scale_mm: float = 3.0
-    n_eff: float = 100.0
+    loss_scale_mm: float = 1.5
+    n_eff: float = 30.0
     grid: int = 50
     delta: float = 10.0
 

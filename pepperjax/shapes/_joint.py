@@ -15,7 +15,9 @@ Cauchy loss ``rho_c(d) = c^2 log(1 + d^2 / c^2)`` (written as a residual
 data count as ``n_eff`` independent points of standard deviation ``noise_mm``) and a Gaussian
 prior on the shape coordinates ``z`` (:class:`ShapePrior`). The start is CPD's rotation and
 translation with the prior-mean shape scaled by CPD's scale (for an affine fit, the polar factor
-of ``B`` and ``cbrt |det B|``). Solver: optimistix Levenberg-Marquardt; derivatives of the
+of ``B`` and ``cbrt |det B|``). Two stages: first the pose and one common scale of the start
+shape (so that the shape does not absorb a pose error of the start), then pose and shape.
+Solver: optimistix Levenberg-Marquardt; derivatives of the
 solution (e.g. of the cutting point with respect to the points) by the implicit function theorem
 (optimistix's ``ImplicitAdjoint``), so the fit is differentiable end to end.
 

@@ -55,8 +55,8 @@ class JointSuperellipsoid(eqx.Module):
 
     prior: ShapePrior
     noise_mm: float = eqx.field(static=True, default=2.0)
-    loss_scale_mm: float = eqx.field(static=True, default=3.0)
-    n_eff: float = eqx.field(static=True, default=100.0)
+    loss_scale_mm: float = eqx.field(static=True, default=1.5)
+    n_eff: float = eqx.field(static=True, default=30.0)
 
     @property
     def mean(self) -> Superellipsoid:
@@ -85,16 +85,26 @@ class JointSuperellipsoid(eqx.Module):
         return self.mean.surface_distance(points)
 
     def refine(
-        self, transform: Transform, X: Float[ArrayLike, "N 3"], x_mask: Bool[ArrayLike, " N"]
+        self, transform: Transform, points: Float[ArrayLike, "N 3"]
     ) -> tuple[Superellipsoid, Transform]:
-        """Shape and rigid pose fitted to ``X`` from CPD's ``transform`` of :attr:`mean`.
+        """Shape and rigid pose fitted to the cluster ``points`` (frame M) from CPD's
+        ``transform`` of :attr:`mean`.
 
-        Returns ``(model, transform)`` for :func:`pepperjax.stem.estimate_stem`. A fit that did not
-        converge keeps its last iterate (finite, the stem stage checks it); the solver's flag is
-        not lost: :func:`pepperjax.shapes.fit_shape_pose` returns it.
+        The points (not the interpolated grid: its hull edges are chords off the surface) are
+        padded to a multiple of 1024 rows, so clusters of similar size share one compiled fit.
+        Returns ``(model, transform)`` for :func:`pepperjax.stem.estimate_stem`. A fit that did
+        not converge keeps its last iterate (finite; the stem stage checks it).
         """
+        P = np.asarray(points, np.float32)
+        if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0:
+            raise InputError("points", points, "expected a non-empty (N, 3) cluster")
+        n = len(P)
+        X = np.zeros((-(-n // 1024) * 1024, 3), np.float32)
+        X[:n] = P
+        X[n:] = P.mean(axis=0)
+        mask = np.arange(len(X)) < n
         fit = fit_shape_pose(
-            jnp.asarray(X, jnp.float32), transform, self.prior, x_mask=x_mask,
+            jnp.asarray(X), transform, self.prior, x_mask=jnp.asarray(mask),
             noise_mm=self.noise_mm, loss_scale_mm=self.loss_scale_mm, n_eff=self.n_eff,
         )  # fmt: skip
         return fit.model, fit.transform
@@ -110,11 +120,12 @@ def superellipsoid_model(
     sd_size: float | None = None,
     sd_shape: float | None = None,
     noise_mm: float = 2.0,
-    loss_scale_mm: float = 3.0,
-    n_eff: float = 100.0,
+    loss_scale_mm: float = 1.5,
+    n_eff: float = 30.0,
 ) -> JointSuperellipsoid:
     """A :class:`JointSuperellipsoid` from flat settings (the ``model=superellipsoid`` config).
 
+    Defaults of the fit chosen on the development set (angle test seed 1, docs/fruit_models.md).
     Shape values left None take :data:`TWIN_PRIOR`'s mean; ``sd_size`` (of ``log a, log b,
     log length``) and ``sd_shape`` (of the exponents' and taper's coordinates) override its
     spread.

@@ -1,0 +1,64 @@
+"""Registration time per measurement: the half cone (rigid, affine CPD) against the superellipsoid
+(rigid CPD of its prior-mean shape + the shape-and-pose fit), measured in one run on the same
+prepared measurements, interleaved, compile excluded (one warm-up call of each first).
+
+    .venv/bin/python experiments/benchmark_shapes.py [seed] [n_fruits] [n_measurements]
+
+Prints the pipeline's own stage timings (wall, compilation excluded): registration (CPD + shape
+fit + stem) and the whole measurement, medians per model and their ratios against the cone
+(rigid CPD).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import numpy as np
+
+from pepperjax import io, pipeline
+from pepperjax.models import TruncatedCone
+from pepperjax.shapes import superellipsoid_model
+from pepperjax.sim import builtin, profiles
+
+
+def main(seed: int = 5, n_fruits: int = 3, n_meas: int = 30) -> None:
+    path = builtin.builtin_dataset(
+        "angle_test", seed=seed, n_fruits=n_fruits,
+        cache_dir=os.path.expanduser(os.environ.get("PEPPERJAX_CACHE", "~/.cache/pepperjax")),
+        **profiles.dataset_options(profiles.from_config({"name": "ideal"})),
+    )  # fmt: skip
+    ds = io.open_dataset(path)
+    ids = list(ds.ids)[:: max(1, len(ds.ids) // n_meas)][:n_meas]
+    cases = {
+        "cone rigid": (TruncatedCone(), "rigid"),
+        "cone affine": (TruncatedCone(), "affine"),
+        "superellipsoid (rigid CPD + fit)": (superellipsoid_model(), "rigid"),
+    }
+    ms = [ds.get(i) for i in ids]
+    cfgs = {
+        k: pipeline.PipelineConfig(model=model, cpd=pipeline.CPDParams(method=method))
+        for k, (model, method) in cases.items()
+    }
+    for cfg in cfgs.values():  # warm-up: compile every program once
+        pipeline.estimate(ms[0], cfg)
+    reg: dict[str, list[float]] = {k: [] for k in cases}
+    total: dict[str, list[float]] = {k: [] for k in cases}
+    for m in ms:
+        for k, cfg in cfgs.items():  # interleaved: the same machine load for every model
+            t = pipeline.estimate(m, cfg).timings_s
+            reg[k].append(sum(t.get(s, 0.0) for s in ("cpd", "shape", "stem")))
+            total[k].append(sum(v for s, v in t.items() if s != "compile"))
+    b_reg, b_tot = np.median(reg["cone rigid"]), np.median(total["cone rigid"])
+    print(f"{len(ms)} measurements (angle test seed {seed}, rig=ideal, grid 50), wall medians")
+    print("| model | registration [s] | per measurement [s] | registration / cone rigid |"
+          " per measurement / cone rigid |")
+    print("|---|---|---|---|---|")
+    for k in cases:
+        r, t = np.median(reg[k]), np.median(total[k])
+        print(f"| {k} | {r:.3f} | {t:.3f} | {r / b_reg:.2f} | {t / b_tot:.2f} |")
+
+
+if __name__ == "__main__":
+    args = [int(a) for a in sys.argv[1:]]
+    main(*args)
