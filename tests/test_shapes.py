@@ -203,3 +203,20 @@ def test_fit_gradients_against_finite_differences():
     h = 0.01
     fd = (np.asarray(top(zero, one + h)) - np.asarray(top(zero, one - h))) / (2 * h)
     assert np.linalg.norm(g - fd) < 0.05 * np.linalg.norm(fd) + 0.5
+
+
+@pytest.mark.slow
+def test_pipeline_fits_the_superellipsoid_after_cpd(tiny_angle_test):
+    from pepperjax import io, pipeline
+
+    ds = io.open_dataset(tiny_angle_test)
+    cfg = pipeline.PipelineConfig(
+        model=superellipsoid_model(), cpd=pipeline.CPDParams(method="rigid")
+    )
+    for mid in list(ds.ids)[:2]:
+        m = ds.get(mid)
+        est = pipeline.estimate(m, cfg)
+        assert est.fitted, est.reason
+        assert "shape" in est.timings_s  # the fit ran after CPD
+        err = np.linalg.norm(est.cutting_point - np.asarray(m.truth.cutting_point_mm))
+        assert err < 10.0
