@@ -2,7 +2,7 @@
 # Sweep with Hydra's multirun, e.g.:
 #   pepperjax monorail -m design.n_packs=2,4,6 design.tx_turns=80,90 design.max_bend_deg=55,60,90
 defaults:
-  - base_monorail        # the typed schema (pepperjax_apps.monorail.MonorailConf)
+  - base_monorail        # the typed schema (pepperjax.config.schema.MonorailConf)
   - _self_
 
 design:                  # pepperjax.monorail.report.Design; defaults are the thesis's

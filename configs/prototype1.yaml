@@ -1,7 +1,7 @@
 # pepperjax prototype1: Prototype I's lab test (Table 3-1), greenhouse fits, DBSCAN timing (twin)
 # (the same study as: pepperjax tables scenario=prototype1)
 defaults:
-  - base_prototype1      # the typed schema (pepperjax_apps.prototype1.Prototype1Conf)
+  - base_prototype1      # the typed schema (pepperjax.config.schema.Prototype1Conf)
   - _self_
 
 lab:

@@ -13,63 +13,16 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from pepperjax.config import to_plain
 from pepperjax.monorail import cycle, report
 
-__all__ = ["CycleConf", "DesignConf", "MonorailConf", "register", "run"]
-
-_TYPES = {"int": int, "float": float}
+__all__ = ["run"]
 
 
-def _design_fields() -> list[tuple[str, type, Any]]:
-    """The library's :class:`Design` fields (nothing written twice), the bend limit in degrees."""
-    out = []
-    for f in dataclasses.fields(report.Design):
-        if f.name == "max_bend_rad":
-            out.append(("max_bend_deg", float, field(default=math.degrees(f.default))))
-        else:
-            out.append((f.name, _TYPES[str(f.type)], field(default=f.default)))
-    return out
-
-
-#: Typed ``design`` section: :class:`pepperjax.monorail.report.Design` with ``max_bend_deg``.
-DesignConf = dataclasses.make_dataclass("DesignConf", _design_fields())
-
-
-@dataclass
-class CycleConf:
-    """Stage times of the harvest-cycle estimate (s); the thesis gives none: assumptions."""
-
-    sections: int = 10
-    recognition_s: float = 107.0  # 75.4 s image search over 1 m + 31.4 s laser scan (ch. 3)
-    picking_s: float = 60.0
-    move_s: float = 5.0
-
-
-@dataclass
-class MonorailConf:
-    """Primary config of ``monorail``."""
-
-    design: Any = field(default_factory=DesignConf)
-    cycle: CycleConf = field(default_factory=CycleConf)
-    figures: bool = True
-
-
-def register() -> None:
-    """Store the schema in Hydra's ConfigStore (idempotent)."""
-    from hydra.core.config_store import ConfigStore
-
-    ConfigStore.instance().store(name="base_monorail", node=MonorailConf)
-
-
-register()
-
-
-def design_of(cfg: Any) -> report.Design:
+def _design_of(cfg: Any) -> report.Design:
     """The library's design from the ``design`` section (degrees -> radians here, once)."""
     values = dict(to_plain(cfg.design))
     values["max_bend_rad"] = math.radians(float(values.pop("max_bend_deg")))
@@ -86,7 +39,7 @@ def _figures(design: report.Design, cyc: Any, out: Path) -> None:
 
 def run(cfg: Any) -> dict[str, Any]:
     """Hydra task of ``pepperjax monorail``."""
-    design = design_of(cfg)
+    design = _design_of(cfg)
     out = Path.cwd()
     rows = report.thesis_comparison(design)
     metrics = report.evaluate(design)

@@ -25,10 +25,12 @@ Adding to the schema
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..monorail.report import Design as MonorailDesign
 from ..vision import VisionParams
 
 __all__ = [
@@ -38,14 +40,19 @@ __all__ = [
     "CPDConf",
     "CloudConf",
     "ConeConf",
+    "CycleConf",
     "DatasetConf",
     "DbscanConf",
+    "DesignConf",
     "DetectTaskConf",
     "DetectorConf",
     "EstimateConf",
     "EvaluationConf",
     "HalfEllipsoidConf",
+    "LabConf",
+    "MonorailConf",
     "PiezoConf",
+    "Prototype1Conf",
     "RigConf",
     "ScenarioConf",
     "SimulateConf",
@@ -53,6 +60,7 @@ __all__ = [
     "StemConf",
     "SuperellipsoidConf",
     "SweepTaskConf",
+    "TimingConf",
     "register",
 ]
 
@@ -328,6 +336,83 @@ class DetectTaskConf:
     n_traces: int = 3
 
 
+# --- ``pepperjax monorail`` (chapter 5)
+
+
+_TYPES = {"int": int, "float": float}
+
+
+def _design_fields() -> list[tuple[str, type, Any]]:
+    """The library's :class:`Design` fields (nothing written twice), the bend limit in degrees."""
+    out = []
+    for f in dataclasses.fields(MonorailDesign):
+        if f.name == "max_bend_rad":
+            out.append(("max_bend_deg", float, field(default=math.degrees(f.default))))
+        else:
+            out.append((f.name, _TYPES[str(f.type)], field(default=f.default)))
+    return out
+
+
+#: Typed ``design`` section: :class:`pepperjax.monorail.report.Design` with ``max_bend_deg``.
+DesignConf = dataclasses.make_dataclass("DesignConf", _design_fields())
+
+
+@dataclass
+class CycleConf:
+    """Stage times of the harvest-cycle estimate (s); the thesis gives none: assumptions."""
+
+    sections: int = 10
+    recognition_s: float = 107.0  # 75.4 s image search over 1 m + 31.4 s laser scan (ch. 3)
+    picking_s: float = 60.0
+    move_s: float = 5.0
+
+
+@dataclass
+class MonorailConf:
+    """Primary config of ``monorail``."""
+
+    design: Any = field(default_factory=DesignConf)
+    cycle: CycleConf = field(default_factory=CycleConf)
+    figures: bool = True
+
+
+# --- ``pepperjax prototype1`` (§3.2)
+
+
+@dataclass
+class LabConf:
+    """The simulated lab test: seed, tables per rig, rig profiles, registrations, greenhouse."""
+
+    seed: int = 1
+    repeats: int = 10
+    rigs: list[str] = field(default_factory=lambda: ["ideal", "thesis"])
+    registrations: list[str] = field(default_factory=lambda: ["icp"])
+    angles_deg: list[float] = field(default_factory=lambda: [90.0, 75.0, 60.0])
+    tolerance_deg: float = 2.0
+    n_greenhouse: int = 1
+
+
+@dataclass
+class TimingConf:
+    """DBSCAN timing on one thesis-like scan (``enabled: false`` skips it)."""
+
+    enabled: bool = True
+    seed: int = 7
+    subset_points: int = 6422
+
+
+@dataclass
+class Prototype1Conf:
+    """Primary config of ``prototype1``."""
+
+    lab: LabConf = field(default_factory=LabConf)
+    timing: TimingConf = field(default_factory=TimingConf)
+    dataset_path: str | None = None
+    cache_dir: str = _CACHE
+    figures: bool = True
+    progress: bool = True
+
+
 def register() -> None:
     """Store the schemas in Hydra's ConfigStore (idempotent)."""
     from hydra.core.config_store import ConfigStore
@@ -340,6 +425,8 @@ def register() -> None:
     cs.store(group="piezo_task", name="base_sweep", node=SweepTaskConf)
     cs.store(group="piezo_task", name="base_stability", node=StabilityTaskConf)
     cs.store(group="piezo_task", name="base_detect", node=DetectTaskConf)
+    cs.store(name="base_monorail", node=MonorailConf)
+    cs.store(name="base_prototype1", node=Prototype1Conf)
     cs.store(group="model", name="base_cone", node=ConeConf)
     cs.store(group="model", name="base_half_ellipsoid", node=HalfEllipsoidConf)
     cs.store(group="model", name="base_superellipsoid", node=SuperellipsoidConf)
