@@ -81,11 +81,11 @@ def cpd_strategies(section: Mapping[str, Any]) -> tuple[Any, ...]:
     """The M-steps of ``cpd.strategies`` (name -> ``_target_`` node, e.g. ``rigid:
     {_target_: pepperjax.cpd.Rigid}``); each key must be its strategy's ``name``. Without the
     section: affine and rigid."""
-    from ..cpd import Affine, MStep, Rigid
+    from ..cpd import MStep
 
     nodes = section.get("strategies")
     if not nodes:
-        return (Affine(), Rigid())
+        return CPDParams().strategies
     out = []
     for name, node in nodes.items():
         s = instantiate(node, f"cpd.strategies.{name}")
@@ -135,7 +135,7 @@ def methods_of(cfg: Mapping[str, Any]) -> list[str]:
     ``all`` -> every name of ``cpd.strategies``."""
     p = _get(cfg, "cpd", "")
     m = str(_get(p, "method", "cpd"))
-    names = sorted(p.get("strategies") or ("affine", "rigid"))
+    names = sorted(p.get("strategies") or CPDParams().names)
     if m == "both":
         return ["affine", "rigid"]
     if m == "all":
