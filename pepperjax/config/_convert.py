@@ -59,6 +59,13 @@ def _num(section: str, key: str, value: Any, kind: type, lo: float | None = None
     return integer(name, value, lo_) if kind is int else number(name, value, lo_)
 
 
+def _as_config_error(section: str, exc: InputError) -> ConfigError:
+    """A library :class:`InputError` named as the config key under ``section``."""
+    field = str(exc.field)
+    key = field if field.startswith(f"{section}.") else f"{section}.{field}"
+    return ConfigError(key, exc.value, exc.why)
+
+
 def instantiate(node: Mapping[str, Any], where: str, **kwargs: Any) -> Any:
     """The object a ``_target_`` node describes (``hydra.utils.instantiate``), errors named as
     the config key ``where``."""
@@ -72,7 +79,7 @@ def instantiate(node: Mapping[str, Any], where: str, **kwargs: Any) -> Any:
     except InstantiationException as exc:  # say why: the target's own error when it raised one
         cause = exc.__cause__
         if isinstance(cause, InputError):
-            raise ConfigError(f"{where}.{cause.field}", cause.value, cause.why) from None
+            raise _as_config_error(where, cause) from None
         why = str(cause) if cause is not None else str(exc).splitlines()[0]
         raise ConfigError(where, node["_target_"], why) from None
 
@@ -126,8 +133,7 @@ def _posterior_from_config(cls: Any, c: dict[str, Any]) -> Any:
     try:
         return cls.from_config(c)
     except InputError as exc:  # the library's check, named as the config key
-        key = exc.field if str(exc.field).startswith("posterior.") else f"posterior.{exc.field}"
-        raise ConfigError(key, exc.value, exc.why) from None
+        raise _as_config_error("posterior", exc) from None
 
 
 def methods_of(cfg: Mapping[str, Any]) -> list[str]:
@@ -159,7 +165,7 @@ def vision_params(section: Mapping[str, Any] | None) -> Any:
     try:
         return vision.VisionParams(**values)
     except InputError as exc:  # the library's check, named as the config key
-        raise ConfigError(f"vision.{exc.field}", exc.value, exc.why) from None
+        raise _as_config_error("vision", exc) from None
 
 
 _PIPELINE_KEYS = ("grid", "delta")  # model.grid, model.delta: pipeline settings beside the shape
