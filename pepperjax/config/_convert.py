@@ -256,6 +256,8 @@ def dataset_path(
             raise ConfigError("dataset.path", str(path), "no such folder")
         return path
     angles = section.get("angles_deg")
+    weights = section.get("type_weights")  # greenhouse only; absent/null: the scene default
+    extra = {} if weights is None else {"type_weights": [float(w) for w in weights]}
     return builtin_dataset(
         str(_get(section, "name", "dataset")),
         seed=_num("dataset", "seed", _get(section, "seed", "dataset"), int),
@@ -264,4 +266,5 @@ def dataset_path(
         cache_dir=str(_get(section, "cache_dir", "dataset")),
         log=log,
         **profiles.dataset_options(profiles.from_config(None if rig is None else dict(rig))),
+        **extra,
     )

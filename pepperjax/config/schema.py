@@ -79,6 +79,7 @@ class DatasetConf:
     n_fruits: int = 10
     angles_deg: list[float] | None = None
     limit: int | None = None  # at most this many measurements
+    type_weights: list[float] | None = None  # greenhouse: occlusion types I-IV (null: equal)
 
 
 def _mirror(cls: type, name: str, skip: tuple[str, ...] = ()) -> type:
@@ -402,11 +403,24 @@ class TimingConf:
 
 
 @dataclass
+class P1FitConf:
+    """``task=fit``: the thesis rig's fit (estimation bank seed, tables per slice-offset level,
+    the levels, the held-out splits; the first split's fit is the ``thesis`` rig)."""
+
+    seed: int = 10
+    repeats: int = 6
+    slice_sd_mm: list[float] = field(default_factory=lambda: [0.0, 1.5, 3.0, 6.0])
+    splits: list[str] = field(default_factory=lambda: ["pitch", "roll"])
+
+
+@dataclass
 class Prototype1Conf:
     """Primary config of ``prototype1``."""
 
+    task: str = "study"  # study | fit (pepperjax.prototype1_study.fit_study)
     lab: LabConf = field(default_factory=LabConf)
     timing: TimingConf = field(default_factory=TimingConf)
+    fit: P1FitConf = field(default_factory=P1FitConf)
     dataset_path: str | None = None
     cache_dir: str = _CACHE
     figures: bool = True
