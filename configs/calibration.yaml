@@ -30,12 +30,14 @@ calibration:
   ridge: 1.0                 # precision of the Gaussian prior on the scale model's weights
   level: 0.9                 # conformal step: training 90 % coverage exact, dof for the 50 %
   n_groups: 3                # Mondrian conformal groups on the scale model's risk score
+  tails: mixture             # per group: mixture (fit / gross miss: k, rho by the 50 / 90 % regions, w by ML) | t
   touch:                     # touch-check rule: miss_model (logistic P(miss)) | p_capture
     rule: miss_model
     features: null           # null: the scale model's features
     c: 0.3                   # inverse L2 penalty of the logistic fit
   capture_radius_mm: 15.0
   costs: {miss: 10.0, check: 1.0}   # expected-cost touch-check rule (a skipped fruit: a miss)
+  tables_only: false         # true: only simulate / compute and cache the per-fruit tables (no fit)
   n_emcee: 15                # emcee on this many held-out fruits per CPD method (0: none)
   emcee: {n_walkers: 24, n_steps: 1000, burn: 300}
 hydra:

@@ -88,14 +88,21 @@ def run(cfg: Any) -> dict[str, Any]:
     lap = Laplace(**to_plain(c.laplace))
     tables = {}
     for split in ("train", "test"):
+        if c.get("tables_only") and not (c[split].get("paths") or c[split].get("seeds")):
+            continue
         parts = [_table(p, n, cfg, c, lap, cache) for n, p in _datasets(c[split], cache, rig)]
         tables[split] = pd.concat(parts, ignore_index=True)
+    if c.get("tables_only"):  # fill the per-fruit cache (one split may be empty), no fit
+        rows = {k: len(v) for k, v in tables.items()}
+        print(f"tables cached in {cache}: {rows}")
+        return {"rows": rows}
     touch = to_plain(c.touch)
     res = calibration.run_study(
         tables["train"], tables["test"], features=tuple(c.features), ridge=float(c.ridge),
         level=float(c.level), cost_miss=float(c.costs.miss), cost_check=float(c.costs.check),
         radius=float(c.capture_radius_mm), n_groups=int(c.n_groups), touch_rule=str(touch["rule"]),
         miss_features=tuple(touch.get("features") or c.features), miss_c=float(touch["c"]),
+        tails=str(c.get("tails", "t")),
     )  # fmt: skip
     here = Path.cwd()
     res.coverage.to_csv(here / "coverage.csv", index=False)

@@ -289,3 +289,102 @@ def test_touch_curves_span_the_tradeoff():
         assert np.all(np.diff(g["sent"].to_numpy()) <= 0)
     t = res.touch.set_index(["kind", "scenario"]).loc[("scale_model", "all")]
     assert t["rule"] == "P(miss) model" and 0.0 < t["sent_to_check"] < 1.0
+
+
+def test_mixture_regions_cover_mixture_draws():
+    """radius2 of the two-scale mixture against its own draws (numpy's normal and uniform, not
+    our sampler), and scale_factors gives draws of unit covariance and the same law."""
+    from pepperjax.posterior._discrepancy import Tails, radius2, scale_factors
+
+    rng = np.random.default_rng(11)
+    n, w, rho = 200_000, 0.3, 8.0
+    lam = np.where(rng.random(n) < w, rho**2, 1.0)
+    m2 = np.sum(rng.standard_normal((n, 3)) ** 2, axis=1) * lam
+    for q in (0.5, 0.9, 0.95):
+        assert np.mean(m2 <= radius2(q, np.inf, w, rho)) == pytest.approx(q, abs=0.005)
+    assert radius2(0.9, np.inf, w, 1.0) == pytest.approx(stats.chi2.ppf(0.9, 3))
+    f = scale_factors(rng, n, Tails(np.inf, w, rho))
+    z = rng.standard_normal((n, 3)) * f[:, None]
+    np.testing.assert_allclose(np.var(z, axis=0), 1.0, atol=0.02)
+    inflate = float(Tails(np.inf, w, rho).inflation())
+    assert np.mean(np.sum(z**2, 1) * inflate <= radius2(0.5, np.inf, w, rho)) == pytest.approx(
+        0.5, abs=0.005
+    )
+
+
+def _gross_rows(n, seed):
+    """A ~5 mm core plus gross misses 7x wider, more of them where the first feature is high
+    (the registration's two regimes: a fit of the fruit, or the wrong object)."""
+    rng = np.random.default_rng(seed)
+    X = rng.normal(0.0, 1.0, (n, 2))
+    s = np.exp(1.5 + 0.3 * X[:, :1]) * np.ones((1, 3))
+    w = 0.5 / (1.0 + np.exp(-(X[:, 0] - 0.5)))
+    lam = np.where(rng.random(n) < w, 49.0, 1.0)
+    return rng.standard_normal((n, 3)) * s * np.sqrt(lam)[:, None], X
+
+
+def test_mixture_holds_both_quantiles_where_a_t_cannot():
+    """Held-out synthetic fruits of a core + gross-miss law: the grouped t, its tails chosen for
+    the 50 % region, misses it or the 90 % one; the two-scale mixture holds both (binomial
+    bands), round-trips through its config, and bad mixture fields are rejected."""
+    from pepperjax.posterior._discrepancy import (
+        discrepancy_from_config,
+        mahalanobis2_local,
+        radius2,
+    )
+
+    r, X = _gross_rows(600, seed=21)
+    rt, Xt = _gross_rows(1500, seed=22)
+    V = np.tile(0.05 * np.eye(3), (600, 1, 1))
+
+    def coverage(term, q):
+        m2 = mahalanobis2_local(rt, V[:1].repeat(len(rt), 0), np.asarray(term.bias_mm),
+                                np.exp(term.log_std(Xt)))  # fmt: skip
+        r2 = np.array([radius2(q, *law) for law in zip(*term.tails_of(Xt), strict=True)])
+        return np.mean(m2 <= r2)
+
+    t = fit_scale_model(r, V, X, ("a", "b"), n_groups=3, tails="t")
+    mix = fit_scale_model(r, V, X, ("a", "b"), n_groups=3, tails="mixture")
+    band50, band90 = 3 * np.sqrt(0.25 / 1500), 3 * np.sqrt(0.09 / 1500)
+    assert abs(coverage(t, 0.5) - 0.5) > 0.08 or abs(coverage(t, 0.9) - 0.9) > 0.04
+    assert abs(coverage(mix, 0.5) - 0.5) < band50 + 0.03
+    assert abs(coverage(mix, 0.9) - 0.9) < band90 + 0.02
+    assert mix.tails == "mixture" and all(0 < w < 1 for w in mix.group_weight)
+    assert mix.group_weight[2] > mix.group_weight[0]  # more gross misses where they are
+    back = discrepancy_from_config(mix.to_config())
+    assert back == mix
+    with pytest.raises(InputError, match="group_weight"):
+        ScaleModel(("a",), (0, 0, 0), (1, 1, 1), (0.0,), (0.0,), (1.0,), group_edges=(0.0,),
+                   group_k=(1.0, 2.0), group_dof=(np.inf, np.inf), tails="mixture",
+                   group_weight=(0.1,), group_ratio=(3.0, 4.0))  # fmt: skip
+    with pytest.raises(InputError, match="tails"):
+        ScaleModel(("a",), (0, 0, 0), (1, 1, 1), (0.0,), (0.0,), (1.0,), tails="cauchy")
+
+
+def test_mixture_term_on_a_real_posterior():
+    """A mixture term on one fruit: covariance = (1 - w + w rho^2) x the core scale, the 90 %
+    ellipsoid's radius is the mixture's, P(capture) agrees with draws of the law, and the
+    Laplace and Gaussian paths agree when w = 0."""
+    from pepperjax.posterior._discrepancy import radius2
+
+    cone = TruncatedCone(16.0, 21.0, 85.0)
+    pts, m = cone.grid(16)
+    pts = np.asarray(pts, float)[np.asarray(m)] + np.array([380.0, 0.0, 0.0])
+    ref = Transform.similarity(np.eye(3, dtype=np.float32), 1.0, np.array([380.0, 0.0, 0.0]))
+    kw = dict(features=("visible_fraction",), bias_mm=(0, 0, 0), log_std0=(1.5, 1.5, 1.5),
+              weights=(0.0,), x_mean=(0.5,), x_scale=(1.0,))  # fmt: skip
+    mix = ScaleModel(**kw, tails="mixture", gross_weight=0.25, gross_ratio=6.0)
+    gauss = ScaleModel(**kw)
+    pm = stem_posterior(pts, ref, model=cone, options=FAST, discrepancy=mix)
+    pg = stem_posterior(pts, ref, model=cone, options=FAST, discrepancy=gauss)
+    assert (pm.gross_weight, pm.gross_ratio) == (0.25, 6.0)
+    np.testing.assert_allclose(pm.cov, (0.75 + 0.25 * 36.0) * pg.cov, rtol=1e-7, atol=1e-5)
+    e = pm.ellipsoid(0.9)
+    assert e.radius2 == pytest.approx(radius2(0.9, np.inf, 0.25, 6.0))
+    np.testing.assert_allclose(e.cov, pg.cov, rtol=1e-7, atol=1e-5)  # core scale = Gaussian
+    rng = np.random.default_rng(5)
+    L = np.linalg.cholesky(pg.cov)
+    lam = np.where(rng.random(40000) < 0.25, 6.0, 1.0)
+    d = pm.mean + (rng.standard_normal((40000, 3)) * lam[:, None]) @ L.T
+    p = np.mean(np.linalg.norm(d - pm.point_estimate, axis=1) <= pm.capture_radius)
+    assert pm.p_capture == pytest.approx(p, abs=0.015) and pm.p_capture < pg.p_capture

@@ -25,6 +25,7 @@ The table holds everything the fits need, so they rerun in seconds from its parq
 from __future__ import annotations
 
 import dataclasses
+import math
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
@@ -38,6 +39,7 @@ from ..pipeline import PipelineConfig, PoseEstimate, estimate_batch
 from ._discrepancy import (
     Discrepancy,
     ScaleModel,
+    Tails,
     fit_scale_model,
     mahalanobis2_local,
     radius2,
@@ -221,9 +223,11 @@ def fit_terms(
     ridge: float = 1.0,
     level: float = 0.9,
     n_groups: int = 1,
+    tails: str = "t",
 ) -> dict[str, dict[str, Discrepancy | ScaleModel]]:
     """Per CPD method: ``{"constant": Discrepancy, "scale_model": ScaleModel}`` fitted on the
-    training rows (``n_groups``: the scale model's Mondrian groups, :func:`fit_scale_model`)."""
+    training rows (``n_groups``: the scale model's Mondrian groups, ``tails``: ``"t"`` or
+    ``"mixture"``, :func:`fit_scale_model`)."""
     idx = [FEATURES.index(f) for f in features]
     out = {}
     for cpd_method, g in train.groupby("cpd_method"):
@@ -238,6 +242,7 @@ def fit_terms(
                 ridge=ridge,
                 level=level,
                 n_groups=n_groups,
+                tails=tails,
             ),
         }
     return out
@@ -247,6 +252,7 @@ def apply_term(
     df: pd.DataFrame, term: Discrepancy | ScaleModel, *, radius: float = 15.0
 ) -> pd.DataFrame:
     """Per row: ``m2`` (squared Mahalanobis distance of the truth in the scale matrix), ``dof``,
+    ``gross_weight``, ``gross_ratio`` (the tails, :class:`~pepperjax.posterior._discrepancy.Tails`),
     ``group`` (the term's Mondrian group), ``trace`` (of the covariance, mm^2) and
     ``p_capture`` under the model posterior plus ``term`` (as
     :func:`pepperjax.posterior.stem_posterior` builds them)."""
@@ -255,31 +261,37 @@ def apply_term(
     if isinstance(term, ScaleModel):
         x = a["X"][:, [FEATURES.index(f) for f in term.features]]
         std = np.exp(term.log_std(x))
-        dof = np.asarray(term.dof_of(x), float).reshape(n)
+        tails = Tails(*(np.asarray(v, float).reshape(n) for v in term.tails_of(x)))
         group = np.asarray(term.group(x)).reshape(n)
     else:
         std = np.tile(np.asarray(term.std_mm), (n, 1))
-        dof, group = np.full(n, float(term.dof)), np.zeros(n, int)
+        tails, group = Tails(np.full(n, math.inf), np.zeros(n), np.ones(n)), np.zeros(n, int)
+    dof = tails.dof
     bias = np.asarray(term.bias_mm)
     m2 = mahalanobis2_local(a["r"], a["V"], bias, std)
     S_local = a["V"] + np.einsum("na,ab->nab", std**2, np.eye(3))
     S = np.einsum("nij,njk,nlk->nil", a["Q"], S_local, a["Q"])
     mean = a["mean"] + np.einsum("nij,j->ni", a["Q"], bias)
     finite = np.isfinite(dof)
-    inflate = np.where(finite, dof / np.where(finite, dof - 2.0, 1.0), 1.0)
+    inflate = tails.inflation()
     rng = np.random.default_rng(0)
     z = rng.standard_normal((4000, 3))
     chi = {float(d): np.sqrt(d / rng.chisquare(d, 4000)) for d in np.unique(dof[finite])}
+    u = rng.random(4000)  # the mixture's component of each draw (u < w: gross miss)
     p = np.empty(n)
     for i in range(n):
         L = np.linalg.cholesky(0.5 * (S[i] + S[i].T) + 1e-9 * np.eye(3))
         zi = z * chi[float(dof[i])][:, None] if finite[i] else z  # t draws of scale S
+        if tails.gross_weight[i] > 0:  # mixture draws of core scale S
+            zi = zi * np.where(u < tails.gross_weight[i], tails.gross_ratio[i], 1.0)[:, None]
         draws = mean[i] + zi @ L.T
         p[i] = np.mean(np.linalg.norm(draws - a["robot"][i], axis=1) <= radius)
     return pd.DataFrame(
         {
             "m2": m2,
             "dof": dof,
+            "gross_weight": tails.gross_weight,
+            "gross_ratio": tails.gross_ratio,
             "group": group,
             "trace": inflate * np.trace(S, axis1=1, axis2=2),
             "p_capture": p,
@@ -304,7 +316,8 @@ def evaluate(
         parts.append(pd.concat([g, apply_term(g, terms[str(cpd_method)], radius=radius)], axis=1))
     out = pd.concat(parts) if parts else df.iloc[:0]
     for q in levels:
-        r2 = np.array([radius2(q, d) for d in out["dof"]]) if len(out) else np.zeros(0)
+        laws = zip(out["dof"], out["gross_weight"], out["gross_ratio"], strict=True)
+        r2 = np.array([radius2(q, *t) for t in laws]) if len(out) else np.zeros(0)
         out[f"cov_{q:.2f}"] = out["m2"].to_numpy() <= r2
     return out
 
@@ -485,11 +498,13 @@ def run_study(
     touch_rule: str = "p_capture",
     miss_features: Sequence[str] | None = None,
     miss_c: float = 0.3,
+    tails: str = "t",
 ) -> StudyResult:
     """Fit on ``train`` (per CPD method), choose the touch-check rule on ``train``, and report on
     ``test`` (rows of :func:`posterior_table`; their ``dataset`` values must differ).
 
-    ``n_groups``: the scale model's Mondrian groups (:func:`fit_scale_model`); ``touch_rule``:
+    ``n_groups``, ``tails``: the scale model's Mondrian groups and tails
+    (:func:`fit_scale_model`); ``touch_rule``:
     ``"p_capture"`` (a threshold on P(capture), :func:`choose_threshold`) or ``"miss_model"``
     (:func:`fit_rules` on ``miss_features``, default ``features``, inverse penalty ``miss_c``);
     both with the costs ``cost_miss`` (an unchecked miss) and ``cost_check`` (a check)."""
@@ -500,7 +515,9 @@ def run_study(
         raise InputError("test", sorted(shared), "held-out datasets must not be fitted on")
     if touch_rule not in ("p_capture", "miss_model"):
         raise InputError("touch_rule", touch_rule, "must be 'p_capture' or 'miss_model'")
-    terms = fit_terms(train, features=features, ridge=ridge, level=level, n_groups=n_groups)
+    terms = fit_terms(
+        train, features=features, ridge=ridge, level=level, n_groups=n_groups, tails=tails
+    )
     rules = {}
     if touch_rule == "miss_model":
         rules = fit_rules(

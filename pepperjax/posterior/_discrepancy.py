@@ -38,25 +38,60 @@ or split clusters), so the cutting point's error is not the model posterior's al
   ``ceil((n + 1) level) / n``). A single ``k`` under-covers the worst-seen fruits (heavily
   occluded ones, whose misses are the grossest) and over-covers the best-seen; per group it
   does not.
+
+* Two-scale tails (``tails="mixture"``, shipped): within a group the errors are a core of fits
+  of the fruit (a few mm) plus gross misses (the wrong object, 40+ mm), which one Student t
+  cannot hold at both the 50 % and the 90 % quantile. The per-fit scale ``lambda_i`` then takes
+  two values instead of an inverse-gamma draw::
+
+      lambda_i = 1 (fit of the fruit, prob. 1 - w_g)  or  rho_g^2 (gross miss, prob. w_g),
+      r_i ~ (1 - w_g) N(b, S_i) + w_g N(b, rho_g^2 S_i),   S_i = k_g^2 diag(s(x_i)^2) + V_i,
+
+  a proper likelihood and predictive (a discrete scale mixture of normals, as the t is a
+  continuous one). Both components share the shape ``S_i``, so the density falls with the
+  Mahalanobis distance ``m2 = d^T S^-1 d`` and the highest-density regions stay ellipsoids, of
+  radius ``G^-1(level)``, ``G(m) = (1 - w) F_chi2_3(m) + w F_chi2_3(m / rho^2)``
+  (:func:`radius2`). Per group, ``k_g`` and ``rho_g`` are set so that the training 50 % and 90 %
+  regions cover exactly their finite-sample targets (conformal, frequentist), and ``w_g`` is
+  the maximum-likelihood weight under those two constraints (:func:`_fit_mixture`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 from jaxtyping import Float
-from scipy import stats
+from scipy import optimize, special, stats
 
 from .._errors import InputError
 
-__all__ = ["Discrepancy", "ScaleModel", "fit_scale_model", "radius2"]
+__all__ = ["Discrepancy", "ScaleModel", "fit_scale_model", "radius2", "scale_factors"]
+
+
+class Tails(NamedTuple):
+    """The radial law of the cutting point's error in its scale matrix ``S`` (module docstring):
+    Gaussian (defaults), a multivariate t (``dof`` finite), or the two-scale mixture
+    ``(1 - gross_weight) N(0, S) + gross_weight N(0, gross_ratio^2 S)``. Fields are floats, or
+    arrays of one value per fruit."""
+
+    dof: Any = math.inf
+    gross_weight: Any = 0.0
+    gross_ratio: Any = 1.0
+
+    def inflation(self) -> Any:
+        """Covariance over scale matrix: ``dof / (dof - 2)`` (t), ``1 - w + w rho^2`` (mixture)."""
+        dof = np.asarray(self.dof, float)
+        w, rho = np.asarray(self.gross_weight, float), np.asarray(self.gross_ratio, float)
+        t = np.where(np.isfinite(dof), dof / np.where(np.isfinite(dof), dof - 2.0, 1.0), 1.0)
+        return t * (1.0 - w + w * rho**2)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,6 +128,10 @@ class Discrepancy:
         """Gaussian: infinite degrees of freedom for every fruit."""
         return math.inf
 
+    def tails_of(self, features: np.ndarray | None = None) -> Tails:
+        """Gaussian: no t, no gross-miss component."""
+        return Tails()
+
     def to_config(self) -> dict[str, Any]:
         return {"kind": "constant", "bias_mm": list(self.bias_mm), "std_mm": list(self.std_mm)}
 
@@ -127,6 +166,13 @@ class ScaleModel:
         (``k``, ``dof``).
     group_k, group_dof : (G,)
         Each group's factor and tails (replace ``k`` and ``dof`` for its fruits).
+    tails : {"t", "mixture"}
+        The per-fit scale's law: inverse gamma (a multivariate t of ``dof``) or two-valued
+        (the two-scale mixture of ``gross_weight``, ``gross_ratio``; ``dof`` must be inf).
+    gross_weight, gross_ratio : float
+        Mixture (one group): the gross-miss component's weight ``w`` and scale ratio ``rho``.
+    group_weight, group_ratio : (G,)
+        Mixture, per Mondrian group (replace ``gross_weight``, ``gross_ratio``).
     """
 
     features: tuple[str, ...]
@@ -141,6 +187,11 @@ class ScaleModel:
     group_edges: tuple[float, ...] = ()
     group_k: tuple[float, ...] = ()
     group_dof: tuple[float, ...] = ()
+    tails: str = "t"
+    gross_weight: float = 0.0
+    gross_ratio: float = 1.0
+    group_weight: tuple[float, ...] = ()
+    group_ratio: tuple[float, ...] = ()
 
     def __post_init__(self):
         f = len(self.features)
@@ -171,10 +222,27 @@ class ScaleModel:
             raise InputError(
                 "group_k/group_dof", (self.group_k, self.group_dof), "need k > 0, dof > 2"
             )
+        if self.tails not in ("t", "mixture"):
+            raise InputError("tails", self.tails, "must be 't' or 'mixture'")
+        if self.tails == "mixture":
+            gw = (len(self.group_weight), len(self.group_ratio))
+            if gw != ((g, g) if g else (0, 0)):
+                raise InputError("group_weight/group_ratio", gw, f"need {g} values each")
+            w = np.asarray([self.gross_weight, *self.group_weight], float)
+            rho = np.asarray([self.gross_ratio, *self.group_ratio], float)
+            if np.any((w < 0) | (w >= 1)) or np.any(rho < 1):
+                raise InputError("gross_weight/gross_ratio", (w, rho), "need 0 <= w < 1, rho >= 1")
+            if not math.isinf(self.dof) or not np.all(np.isinf(np.asarray(self.group_dof))):
+                raise InputError("dof", (self.dof, self.group_dof), "a mixture needs dof = inf")
+        elif self.group_weight or self.group_ratio or self.gross_weight:
+            raise InputError("tails", self.tails, "gross_weight/group_weight need tails=mixture")
         for name in ("features", "bias_mm", "log_std0", "weights", "x_mean", "x_scale",
-                     "group_edges", "group_k", "group_dof"):  # fmt: skip
+                     "group_edges", "group_k", "group_dof", "group_weight",
+                     "group_ratio"):  # fmt: skip
             v = getattr(self, name)
             object.__setattr__(self, name, tuple(v if name == "features" else map(float, v)))
+        object.__setattr__(self, "gross_weight", float(self.gross_weight))
+        object.__setattr__(self, "gross_ratio", float(self.gross_ratio))
 
     def eta(self, features: np.ndarray) -> np.ndarray:
         """The risk score ``beta . z(x)`` (the features' part of ``log s``): ``()`` or ``(N,)``."""
@@ -205,6 +273,17 @@ class ScaleModel:
     def dof_of(self, features: np.ndarray) -> np.ndarray:
         """Degrees of freedom of the t for features ``(F,)`` or ``(N, F)`` (its group's)."""
         return self._k_dof(features)[1]
+
+    def tails_of(self, features: np.ndarray) -> Tails:
+        """The fruit's (its group's) :class:`Tails`, arrays of shape ``()`` or ``(N,)``."""
+        dof = self.dof_of(features)
+        if self.tails == "t":
+            return Tails(dof, np.zeros(dof.shape), np.ones(dof.shape))
+        if not self.group_edges:
+            return Tails(dof, np.full(dof.shape, self.gross_weight),
+                         np.full(dof.shape, self.gross_ratio))  # fmt: skip
+        g = self.group(features)
+        return Tails(dof, np.asarray(self.group_weight)[g], np.asarray(self.group_ratio)[g])
 
     def terms(self, features: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """``(bias (3,), std (3,))`` in the local frame (mm) for one fruit's features."""
@@ -284,14 +363,45 @@ def _fit_core(p0, r, V, Z, ridge, heavy):
     return sol.value, sol.result == optx.RESULTS.successful
 
 
-def radius2(level: float, dof: float = math.inf) -> float:
-    """Squared Mahalanobis radius of the ``level`` region of a 3D Gaussian (``dof`` inf:
-    chi-square) or multivariate t (``3 F(3, dof)`` quantile) in its scale matrix."""
+def radius2(
+    level: float, dof: float = math.inf, gross_weight: float = 0.0, gross_ratio: float = 1.0
+) -> float:
+    """Squared Mahalanobis radius of the ``level`` region in its scale matrix ``S``: of a 3D
+    Gaussian (``dof`` inf: chi-square quantile), a multivariate t (``3 F(3, dof)`` quantile) or
+    the two-scale mixture ``(1 - w) N(0, S) + w N(0, rho^2 S)`` (``gross_weight`` w > 0,
+    ``gross_ratio`` rho: the root of ``(1 - w) F(m) + w F(m / rho^2) = level``, F the
+    chi-square's CDF with 3 degrees of freedom)."""
     if not 0.0 < level < 1.0:
         raise InputError("level", level, "must be in (0, 1)")
+    return _radius2(float(level), float(dof), float(gross_weight), float(gross_ratio))
+
+
+@functools.lru_cache(maxsize=4096)
+def _radius2(level: float, dof: float, w: float, rho: float) -> float:
+    if w > 0.0 and rho > 1.0:
+        if not math.isinf(dof):
+            raise InputError("dof", dof, "a two-scale mixture has Gaussian components (dof inf)")
+        lo, hi = stats.chi2.ppf(level, 3), rho**2 * stats.chi2.ppf(level, 3)
+        F = lambda m: special.gammainc(1.5, 0.5 * m)  # noqa: E731  (chi-square CDF, 3 dof)
+        g = lambda m: (1 - w) * F(m) + w * F(m / rho**2) - level  # noqa: E731
+        return float(optimize.brentq(g, lo, hi, xtol=1e-10, rtol=1e-12))
     if math.isinf(dof):
         return float(stats.chi2.ppf(level, 3))
     return float(3.0 * stats.f.ppf(level, 3, dof))
+
+
+def scale_factors(rng: np.random.Generator, n: int, tails: Tails) -> np.ndarray:
+    """Per-draw factors turning unit-covariance normal draws into draws of unit covariance under
+    ``tails`` (scalar fields): ``sqrt((dof - 2) / chi2_dof)`` for a t, ``sqrt(lambda / (1 - w +
+    w rho^2))`` with ``lambda = rho^2`` (prob. w) or 1 for the mixture; ones for a Gaussian."""
+    dof, w, rho = (float(v) for v in tails)
+    f = np.ones(n)
+    if not math.isinf(dof):
+        f = np.sqrt((dof - 2.0) / rng.chisquare(dof, n))
+    if w > 0.0 and rho > 1.0:
+        lam = np.where(rng.random(n) < w, rho**2, 1.0)
+        f = f * np.sqrt(lam / (1.0 - w + w * rho**2))
+    return f
 
 
 def mahalanobis2_local(
@@ -317,6 +427,7 @@ def fit_scale_model(
     heavy_tails: bool = True,
     n_groups: int = 1,
     min_group: int = 20,
+    tails: str = "t",
 ) -> ScaleModel:
     """Fit a :class:`ScaleModel` on training fruits (MAP by optimistix BFGS, module docstring).
 
@@ -345,7 +456,14 @@ def fit_scale_model(
         Mondrian conformal step (module docstring): this many groups at training quantiles of
         ``eta``, each with its own ``k`` and ``dof`` (fewer when a group would hold fewer than
         ``min_group`` fruits); 1: the global step only.
+    tails : {"t", "mixture"}
+        The tails of each group: a t (``dof_g`` by the 50 % region, as above) or the two-scale
+        mixture (module docstring; ``k_g, rho_g`` by the 50 and 90 % regions, ``w_g`` by
+        maximum likelihood, :func:`_fit_mixture`). The weights ``beta`` (and so the groups)
+        come from the t likelihood's MAP either way (robust to the gross misses).
     """
+    if tails not in ("t", "mixture"):
+        raise InputError("tails", tails, "must be 't' or 'mixture'")
     r = np.asarray(residuals, float)
     V = np.asarray(base_cov, float)
     X = np.asarray(features, float)
@@ -396,14 +514,30 @@ def fit_scale_model(
     s1 = np.exp(model.log_std(X))
     bias = np.asarray(model.bias_mm)
 
-    k, dof = _conformal(r, V, bias, s1, level, heavy_tails)
-    model = dataclasses.replace(model, k=k, dof=dof)
     n_groups = int(min(n_groups, n // max(int(min_group), 1)))
+    if tails == "mixture":
+        model = dataclasses.replace(model, dof=math.inf, tails="mixture")
+        if n_groups <= 1:
+            k, w, rho = _fit_mixture(r, V, bias, s1, level)
+            return dataclasses.replace(model, k=k, gross_weight=w, gross_ratio=rho)
+    else:
+        k, dof = _conformal(r, V, bias, s1, level, heavy_tails)
+        model = dataclasses.replace(model, k=k, dof=dof)
     if n_groups <= 1:
         return model
     eta = model.eta(X)
     edges = np.quantile(eta, np.arange(1, n_groups) / n_groups)
     g = np.searchsorted(edges, eta, side="right")
+    if tails == "mixture":
+        ks, ws, rhos = zip(
+            *(_fit_mixture(r[g == j], V[g == j], bias, s1[g == j], level)
+              for j in range(n_groups)),
+            strict=True,
+        )  # fmt: skip
+        return dataclasses.replace(
+            model, group_edges=tuple(edges), group_k=ks, group_dof=(math.inf,) * n_groups,
+            group_weight=ws, group_ratio=rhos,
+        )  # fmt: skip
     ks, dofs = zip(
         *(_conformal(r[g == j], V[g == j], bias, s1[g == j], level, heavy_tails)
           for j in range(n_groups)),
@@ -438,3 +572,90 @@ def _conformal(
     grid = [math.inf, *list(np.exp(np.linspace(math.log(200.0), math.log(_MIN_DOF), 40)))]
     best = min(grid, key=lambda nu: abs(coverage(solve_k(nu), nu, 0.5) - 0.5))
     return float(solve_k(best)), float(best)
+
+
+_MIX_WEIGHTS = tuple(float(w) for w in np.round(np.arange(0.02, 0.81, 0.02), 2))
+_MAX_RATIO = 60.0
+
+
+def _mixture_loglik(m2: np.ndarray, logdet: np.ndarray, w: float, rho: float) -> float:
+    """Log likelihood of residuals of squared Mahalanobis distances ``m2`` in scale matrices of
+    log-determinants ``logdet`` under ``(1 - w) N(0, S) + w N(0, rho^2 S)`` (3D)."""
+    core = np.log1p(-w) - 0.5 * m2
+    gross = np.log(w) - 3.0 * np.log(rho) - 0.5 * m2 / rho**2
+    return float(np.sum(np.logaddexp(core, gross) - 0.5 * logdet - 1.5 * np.log(2 * np.pi)))
+
+
+def _fit_mixture(
+    r: np.ndarray, V: np.ndarray, bias: np.ndarray, s1: np.ndarray, level: float
+) -> tuple[float, float, float]:
+    """``(k, w, rho)`` of the two-scale mixture on these fruits (module docstring): for each
+    weight ``w`` on a grid, ``k`` (the core's factor) and ``rho`` (the gross component's ratio)
+    are set, alternately, so that the 50 % and the ``level`` regions cover exactly their
+    finite-sample targets ``ceil((n + 1) q) / n``; among the weights that reach both, the one
+    of greatest likelihood. Falls back to a Gaussian (``w = 0``) whose ``level`` coverage is
+    exact when no weight does (e.g. no gross misses in the group)."""
+    n = len(r)
+    t50 = min(math.ceil((n + 1) * 0.5) / n, 1.0)
+    tq = min(math.ceil((n + 1) * level) / n, 1.0)
+    j50, jq = max(math.ceil(t50 * n) - 1, 0), max(math.ceil(tq * n) - 1, 0)
+    # S(k) = k^2 D + V, D = diag(s1^2): whitened by D^-1/2, S = D^1/2 (k^2 I + W) D^1/2 and
+    # W = U diag(lam) U^T once, so m2(k) = sum_j e_j^2 / (k^2 + lam_j), e = U^T D^-1/2 d
+    W = V / (s1[:, :, None] * s1[:, None, :])
+    lam, U = np.linalg.eigh(0.5 * (W + np.swapaxes(W, 1, 2)))
+    lam = np.maximum(lam, 0.0)
+    e2 = np.einsum("nab,na->nb", U, (r - bias) / s1) ** 2
+    logdet_d = 2.0 * np.sum(np.log(s1), axis=1)
+
+    def m2_of(k: float) -> tuple[np.ndarray, np.ndarray]:
+        return np.sum(e2 / (k * k + lam), axis=1), logdet_d + np.sum(np.log(k * k + lam), axis=1)
+
+    def k_for(r2: float, j: int) -> float:
+        """Least k whose (j + 1)-th smallest m2 is within r2 (coverage >= target)."""
+        lo, hi = 1e-3, 1.0
+        while np.sort(m2_of(hi)[0])[j] > r2 and hi < 1e4:
+            hi *= 2.0
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if np.sort(m2_of(mid)[0])[j] > r2 else (lo, mid)
+        return hi
+
+    def rho_for(m: float, w: float) -> float | None:
+        """Least rho whose ``level`` radius reaches m, i.e. ``G(m) <= level`` (closed form);
+        None if no rho can (the core alone holds more than ``level`` within m)."""
+        f = stats.chi2.cdf(m, 3)
+        need = (level - (1.0 - w) * f) / w  # F(m / rho^2) must not exceed this
+        if need >= f:
+            return 1.0
+        if need <= 1e-12:
+            return None
+        rho = math.sqrt(m / stats.chi2.ppf(need, 3))
+        return rho if rho <= _MAX_RATIO else None
+
+    best, best_ll = None, -math.inf
+    for w in _MIX_WEIGHTS:
+        rho, k = 1.0, 1.0
+        for _ in range(30):
+            k_new = k_for(radius2(0.5, math.inf, w, rho), j50)
+            m2 = np.sort(m2_of(k_new)[0])
+            rho_new = rho_for(float(m2[jq]), w)
+            if rho_new is None:
+                break
+            done = abs(k_new - k) < 1e-6 * k and abs(rho_new - rho) < 1e-6 * rho
+            k, rho = k_new, rho_new
+            if done:
+                break
+        if rho_new is None:
+            continue
+        m2, logdet = m2_of(k)
+        c50 = np.mean(m2 <= radius2(0.5, math.inf, w, rho))
+        cq = np.mean(m2 <= radius2(level, math.inf, w, rho) * (1 + 1e-9))
+        if abs(c50 - t50) > 1.5 / n or cq < tq - 1e-9:
+            continue  # the alternation did not settle on both targets
+        ll = _mixture_loglik(m2, logdet, w, rho)
+        if ll > best_ll:
+            best, best_ll = (float(k), float(w), float(rho)), ll
+    if best is None:
+        k = k_for(radius2(level), jq)
+        return float(k), 0.0, 1.0
+    return best

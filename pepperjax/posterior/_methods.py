@@ -113,12 +113,12 @@ def _robot_cutting_point(reference: Transform | None, model: TruncatedCone, delt
 
 
 def _terms(discrepancy: Discrepancy | ScaleModel, features: np.ndarray):
-    """``((bias, std), dof)`` of the term for one fruit's features."""
+    """``((bias, std), tails)`` of the term for one fruit's features."""
     if isinstance(discrepancy, ScaleModel):
         x = features[[FEATURES.index(n) for n in discrepancy.features]]
-        return discrepancy.terms(x), float(discrepancy.dof_of(x))
+        return discrepancy.terms(x), discrepancy.tails_of(x)
     if isinstance(discrepancy, Discrepancy):
-        return discrepancy.terms(), discrepancy.dof
+        return discrepancy.terms(), discrepancy.tails_of()
     raise InputError(
         "discrepancy", type(discrepancy).__name__, "must be a Discrepancy or a ScaleModel"
     )
@@ -214,7 +214,7 @@ def stem_posterior(
         feats = evidence_features(
             pts, problem, theta, point_estimate=pe, cp=cp, cp_cov=cp_cov, context=context
         )
-        term, dof = _terms(discrepancy, feats)
+        term, tails = _terms(discrepancy, feats)
         diag = Diagnostics(
             status=status, map_steps=steps, n_steps=steps, seconds=time.perf_counter() - t_start
         )
@@ -224,7 +224,7 @@ def stem_posterior(
             axis_mean=axis,
             local=np.asarray(local_frame(jnp.asarray(axis))),
             discrepancy=term,
-            dof=dof,
+            tails=tails,
             features=feats,
             capture_radius=capture_radius,
             platform=platform,
@@ -258,7 +258,7 @@ def stem_posterior(
         cp_cov=np.cov(ch.cp, rowvar=False),
         context=context,
     )
-    term, dof = _terms(discrepancy, feats)
+    term, tails = _terms(discrepancy, feats)
     diag = Diagnostics(
         status=ch.status,
         n_steps=method.n_steps,
@@ -275,7 +275,7 @@ def stem_posterior(
         axis_mean=ch.axis_mean,
         local=np.asarray(local_frame(jnp.asarray(ch.axis_mean))),
         discrepancy=term,
-        dof=dof,
+        tails=tails,
         features=feats,
         capture_radius=capture_radius,
         platform=platform,

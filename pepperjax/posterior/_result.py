@@ -19,7 +19,7 @@ from jaxtyping import Array
 
 from .._errors import InputError
 from ..geometry import Transform
-from ._discrepancy import radius2
+from ._discrepancy import Tails, radius2, scale_factors
 
 __all__ = [
     "Diagnostics",
@@ -125,6 +125,11 @@ class StemPosterior(NamedTuple):
         Degrees of freedom of the cutting point's distribution: ``inf`` Gaussian, finite a
         multivariate t of covariance ``cov`` (heavy tails from the discrepancy's per-fit scale,
         :class:`pepperjax.posterior.ScaleModel`); the regions use its quantiles.
+    gross_weight, gross_ratio : float
+        The two-scale mixture (:class:`pepperjax.posterior.ScaleModel` ``tails="mixture"``):
+        ``(1 - w) N(mean, S) + w N(mean, rho^2 S)`` with ``S = cov / (1 - w + w rho^2)``, a fit
+        of the fruit or (probability ``w``) a gross miss; ``w = 0``: no mixture. The regions
+        use its quantiles.
     """
 
     method: str
@@ -150,6 +155,13 @@ class StemPosterior(NamedTuple):
     features: np.ndarray | None
     discrepancy_std: np.ndarray
     dof: float = math.inf
+    gross_weight: float = 0.0
+    gross_ratio: float = 1.0
+
+    @property
+    def tails(self) -> Tails:
+        """The radial law of the cutting point about its mean (:class:`Tails`)."""
+        return Tails(self.dof, self.gross_weight, self.gross_ratio)
 
     # -- regions ------------------------------------------------------------------------------
     def _frame(self, frame: str) -> tuple[np.ndarray, np.ndarray]:
@@ -166,19 +178,19 @@ class StemPosterior(NamedTuple):
         return np.sqrt(np.diag(self._frame(frame)[1]))
 
     def _scale(self, frame: str) -> tuple[np.ndarray, np.ndarray]:
-        """``(mean, scale matrix)``: the covariance, or for a t its ``cov (dof - 2) / dof``."""
+        """``(mean, scale matrix)``: the covariance over :meth:`Tails.inflation` (a t's
+        ``cov (dof - 2) / dof``, the mixture's core ``cov / (1 - w + w rho^2)``)."""
         mean, cov = self._frame(frame)
-        if math.isinf(self.dof):
-            return mean, cov
-        return mean, cov * (self.dof - 2.0) / self.dof
+        return mean, cov / float(self.tails.inflation())
 
     def ellipsoid(self, level: float = 0.9, frame: str = "M") -> Ellipsoid:
         """The ``level`` credible ellipsoid: on (mean, scale matrix), radius from the chi-square
-        quantile with 3 degrees of freedom (Gaussian) or ``3 F(3, dof)`` (t)."""
+        quantile with 3 degrees of freedom (Gaussian), ``3 F(3, dof)`` (t) or the mixture's
+        (:func:`pepperjax.posterior._discrepancy.radius2`); the highest-density region of each."""
         if not 0.0 < level < 1.0:
             raise InputError("level", level, "must be in (0, 1)")
         mean, cov = self._scale(frame)
-        r2 = radius2(level, self.dof)
+        r2 = radius2(level, *self.tails)
         vals, vecs = np.linalg.eigh(cov)
         return Ellipsoid(mean, cov, r2, np.sqrt(np.clip(vals, 0, None) * r2), vecs, level)
 
@@ -191,7 +203,7 @@ class StemPosterior(NamedTuple):
 
     def contains(self, point: Any, level: float = 0.9, frame: str = "M") -> bool:
         """Whether ``point`` lies in the ``level`` credible ellipsoid."""
-        return self.mahalanobis2(point, frame) <= radius2(level, self.dof)
+        return self.mahalanobis2(point, frame) <= radius2(level, *self.tails)
 
     def summary(self) -> str:
         """A few lines for printing (mm)."""
@@ -232,29 +244,24 @@ def capture_probability(
     mean: np.ndarray | None = None,
     cov: np.ndarray | None = None,
     dof: float = math.inf,
+    tails: Tails | None = None,
     n_draws: int = 20000,
     seed: int = 0,
 ) -> float:
     """``P(|X - centre| <= radius)`` for draws ``samples`` or ``X ~ N(mean, cov)`` (``dof``
-    finite: the multivariate t of that covariance). Monte Carlo with ``n_draws`` seeded draws:
-    standard error < 0.004."""
+    finite: the multivariate t of that covariance; ``tails``: that law, e.g. the two-scale
+    mixture, of that covariance). Monte Carlo with ``n_draws`` seeded draws: standard error
+    < 0.004."""
     if not radius > 0:
         raise InputError("capture_radius", radius, "must be a positive radius in mm")
     c = np.asarray(centre, float)
     if samples is None:
         L = np.linalg.cholesky(_psd(np.asarray(cov, float)))
         rng = np.random.default_rng(seed)
-        z = rng.standard_normal((n_draws, 3)) * _t_factor(rng, n_draws, dof)[:, None]
+        law = Tails(dof) if tails is None else tails
+        z = rng.standard_normal((n_draws, 3)) * scale_factors(rng, n_draws, law)[:, None]
         samples = np.asarray(mean, float) + z @ L.T
     return float(np.mean(np.linalg.norm(samples - c, axis=1) <= radius))
-
-
-def _t_factor(rng: np.random.Generator, n: int, dof: float) -> np.ndarray:
-    """Per-draw factors turning unit-covariance normal draws into draws of the multivariate t of
-    unit covariance (``sqrt((dof - 2) / chi2_dof)``); ones for ``dof`` inf."""
-    if math.isinf(dof):
-        return np.ones(n)
-    return np.sqrt((dof - 2.0) / rng.chisquare(dof, n))
 
 
 def _psd(cov: np.ndarray, floor: float = 1e-9) -> np.ndarray:
@@ -294,7 +301,7 @@ def build_posterior(
     axis_mean: np.ndarray,
     local: np.ndarray,
     discrepancy: tuple[np.ndarray, np.ndarray],
-    dof: float,
+    tails: Tails,
     features: np.ndarray | None,
     capture_radius: float,
     platform: Any,
@@ -308,13 +315,15 @@ def build_posterior(
     theta_samples: np.ndarray | None = None,
     seed: int = 0,
 ) -> StemPosterior:
-    """Add the discrepancy term ``(bias (3,), std (3,))`` (local frame; with ``dof`` finite the
-    scale of a multivariate t), compute P(capture) and the platform-frame moments."""
+    """Add the discrepancy term ``(bias (3,), std (3,))`` (local frame; the scale of its
+    ``tails``: Gaussian, a multivariate t or the two-scale mixture), compute P(capture) and the
+    platform-frame moments."""
     Q = np.asarray(local, float)
     d_bias, d_std = (np.asarray(a, float) for a in discrepancy)
     b = Q @ d_bias
     C = Q @ np.diag(d_std**2) @ Q.T
-    inflate = 1.0 if math.isinf(dof) else dof / (dof - 2.0)  # t: covariance = scale * this
+    tails = Tails(*(float(v) for v in tails))
+    inflate = float(tails.inflation())  # covariance = scale * this
     rng = np.random.default_rng(seed)
     if cp_samples is not None:
         model_mean = np.mean(cp_samples, axis=0)
@@ -324,7 +333,7 @@ def build_posterior(
     if cp_samples is not None:
         s = np.asarray(cp_samples, float) + b
         if np.any(C != 0):
-            z = rng.standard_normal(s.shape) * _t_factor(rng, len(s), dof)[:, None]
+            z = rng.standard_normal(s.shape) * scale_factors(rng, len(s), tails)[:, None]
             s = s + z @ np.linalg.cholesky(_psd(inflate * C)).T
         mean, cov = s.mean(axis=0), np.cov(s, rowvar=False)
         p_cap = capture_probability(point_estimate, capture_radius, samples=s)
@@ -333,7 +342,7 @@ def build_posterior(
         mean = np.asarray(cp_mean, float) + b
         cov = _psd(inflate * (np.asarray(cp_cov, float) + C))
         p_cap = capture_probability(
-            point_estimate, capture_radius, mean=mean, cov=cov, dof=dof, seed=seed
+            point_estimate, capture_radius, mean=mean, cov=cov, tails=tails, seed=seed
         )
     pm = platform_map(platform)
     mp = cp = sp = pep = None
@@ -369,5 +378,7 @@ def build_posterior(
         local=Q,
         features=None if features is None else np.asarray(features, float),
         discrepancy_std=d_std,
-        dof=float(dof),
+        dof=tails.dof,
+        gross_weight=tails.gross_weight,
+        gross_ratio=tails.gross_ratio,
     )
