@@ -1,6 +1,6 @@
 """Speed of the stem posterior: seconds per fruit and effective samples per second.
 
-``python experiments/benchmark_posterior.py [--fruits 5] [--points 512]``
+``python experiments/benchmark_posterior.py [--fruits 5] [--points 512] [--term CONFIG]``
 
 Fruits are noisy, tilted cones a little different from the model, with a few outliers (the
 posterior's cost depends on the subsample size ``K``, not on where the cloud came from), each
@@ -9,7 +9,9 @@ with a registration a few mm and degrees off. Each method runs once to compile, 
 emcee <= 5 s at ``Emcee(n_walkers=24, n_steps=1000, burn=300)``), emcee's effective sample size
 of the cutting point per second and, as a peer measured in the same run, the cost of one
 vectorized log-probability call (32 walkers) and one CPD registration of the same cloud at 30x30
-(when :mod:`pepperjax.cpd` is available), with the ratios.
+(when :mod:`pepperjax.cpd` is available), with the ratios. ``--term`` (default the shipped
+``configs/posterior/laplace.yaml``; ``none``: no term) adds that config's rigid discrepancy term,
+as ``pepperjax estimate`` does, so the timing includes the term's regions and P(capture) draws.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from __future__ import annotations
 import argparse
 import time
 import warnings
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -27,11 +30,21 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fruits", type=int, default=5)
     ap.add_argument("--points", type=int, default=512)
+    default_term = Path(__file__).resolve().parents[1] / "configs" / "posterior" / "laplace.yaml"
+    ap.add_argument("--term", default=str(default_term))
     args = ap.parse_args(argv)
 
     from pepperjax.geometry import Transform, rodrigues_to_matrix
     from pepperjax.models import TruncatedCone
-    from pepperjax.posterior import Emcee, Laplace, ModelOptions, stem_posterior
+    from pepperjax.posterior import Discrepancy, Emcee, Laplace, ModelOptions, stem_posterior
+    from pepperjax.posterior._discrepancy import discrepancy_from_config
+
+    term = Discrepancy()
+    if args.term != "none" and Path(args.term).exists():
+        import yaml
+
+        d = yaml.safe_load(Path(args.term).read_text()).get("discrepancy") or {}
+        term = discrepancy_from_config(d.get("rigid", d))
     from pepperjax.posterior._model import batched_log_prob, initial_theta, make_problem
 
     opts = ModelOptions(n_points=args.points)
@@ -55,7 +68,9 @@ def main(argv=None) -> dict:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             t0 = time.perf_counter()
-            post = stem_posterior(c[0], c[1], method=method, options=opts, seed=seed)
+            post = stem_posterior(
+                c[0], c[1], method=method, options=opts, discrepancy=term, seed=seed
+            )
         return time.perf_counter() - t0, post
 
     for name, method in methods.items():
@@ -97,7 +112,8 @@ def main(argv=None) -> dict:
         print(f"(cpd peer skipped: {exc})")
 
     lap, mc = out["laplace"], out["emcee"]
-    print(f"fruits: {args.fruits}, subsample K = {args.points}, emcee 24 walkers x 1000 steps")
+    print(f"fruits: {args.fruits}, subsample K = {args.points}, emcee 24 walkers x 1000 steps, "
+          f"term: {type(term).__name__} {getattr(term, 'tails', '')}")  # fmt: skip
     print(f"laplace: {lap['median_s']:.2f} s/fruit (max {lap['max_s']:.2f}; first call with "
           f"compile {lap['first_s']:.1f} s)  target <= 0.1 s")  # fmt: skip
     print(f"emcee:   {mc['median_s']:.2f} s/fruit (max {mc['max_s']:.2f}; first {mc['first_s']:.1f}"
