@@ -4,6 +4,8 @@ defaults:
   - base_prototype1      # the typed schema (pepperjax.config.schema.Prototype1Conf)
   - _self_
 
+task: study             # study: Table 3-1, greenhouse, timing | fit: the thesis rig's fit (rig_fit.md)
+
 lab:
   seed: 1                # the datasets' seed (the pipeline was developed on seed 0)
   repeats: 10            # tables per rig, one scan per setting each (as the thesis's one table)
@@ -17,6 +19,12 @@ timing:
   enabled: true
   seed: 7
   subset_points: 6422
+
+fit:                     # task=fit: pepperjax.prototype1_study.fit_study
+  seed: 10               # the estimation bank's seed (used for nothing else)
+  repeats: 6             # tables per slice-offset level, manipulator exact
+  slice_sd_mm: [0, 1.5, 3, 6]   # slice-to-slice offset levels (std, mm) profiled
+  splits: [pitch, roll]  # held out: the rows with set pitch (roll) 75; the first is the thesis rig's
 
 dataset_path: null      # an existing dataset of `pepperjax simulate prototype1` (null: cached twins)
 figures: true           # fig_3_6_front.png, fig_3_7_isometric.png: the greenhouse fits

@@ -2,9 +2,11 @@
 
 The same study as ``pepperjax tables scenario=prototype1``
 (:func:`pepperjax.prototype1_study.run`, whose docstring lists the outputs), with its settings
-in ``configs/prototype1.yaml``: ``lab.*`` (seed, tables per rig, rig profiles, registrations,
-set angles, tolerance, greenhouse scenes), ``timing.*``, ``dataset_path``, ``cache_dir``,
-``figures``, ``progress``.
+in ``configs/prototype1.yaml``: ``task`` (``study``; ``fit``: the thesis rig's fit to Table 3-1
+with held-out rows, :func:`pepperjax.prototype1_study.fit_study`), ``lab.*`` (seed, tables per
+rig, rig profiles, registrations, set angles, tolerance, greenhouse scenes), ``timing.*``,
+``fit.*`` (bank seed, tables per level, slice-offset levels, splits), ``dataset_path``,
+``cache_dir``, ``figures``, ``progress``.
 """
 
 from __future__ import annotations

@@ -38,7 +38,13 @@ from . import prototype1 as p1
 from ._errors import InputError
 
 __all__ = [
+    "FIT_SPLITS",
+    "RigFit",
     "StudySettings",
+    "estimation_bank",
+    "fit_rig",
+    "fit_study",
+    "fitted_rig",
     "lab_dataset",
     "lab_report",
     "lab_rows",
@@ -58,7 +64,9 @@ class StudySettings:
     :data:`pepperjax.sim.prototype1.RIGS`; ``registrations``: ``icp`` (the thesis's SVD fit with
     closest-point pairs) and/or ``cpd`` (CPD rigid); ``n_greenhouse``: two-fruit scenes per
     dataset; ``dataset_path``: an existing ``prototype1`` dataset instead of the cached ones;
-    ``cache_dir``: where the cached datasets live.
+    ``cache_dir``: where the cached datasets live. ``task``: ``study`` (:func:`run`) or ``fit``
+    (:func:`fit_study`: the thesis rig's fit, with ``fit_seed``, ``fit_repeats`` tables per
+    level of ``fit_slice_sd_mm``, and the held-out ``fit_splits``, the first the one used).
     """
 
     seed: int = 1
@@ -75,9 +83,24 @@ class StudySettings:
     subset_points: int = 6422
     figures: bool = True
     progress: bool = True
+    task: str = "study"
+    fit_seed: int = 10
+    fit_repeats: int = 6
+    fit_slice_sd_mm: tuple[float, ...] = (0.0, 1.5, 3.0, 6.0)
+    fit_splits: tuple[str, ...] = ("pitch", "roll")
 
     def __post_init__(self):
         from .sim import prototype1 as s1
+
+        if self.task not in ("study", "fit"):
+            raise InputError("task", self.task, "expected study or fit")
+        for sp in self.fit_splits:
+            if sp not in FIT_SPLITS:
+                raise InputError("fit_splits", sp, f"expected one of {FIT_SPLITS}")
+        if int(self.fit_repeats) < 2:
+            raise InputError("fit_repeats", self.fit_repeats, "must be >= 2")
+        if any(v < 0 for v in self.fit_slice_sd_mm) or not self.fit_slice_sd_mm:
+            raise InputError("fit_slice_sd_mm", self.fit_slice_sd_mm, "expected levels >= 0")
 
         for r in self.rigs:
             if r not in s1.RIGS:
@@ -102,16 +125,20 @@ def settings_from_mapping(values: Mapping[str, Any] | None) -> StudySettings:
     if isinstance(d.get("timing"), Mapping):  # a section; ``timing: false`` is the flat key
         for k, v in d.pop("timing").items():
             flat[{"enabled": "timing", "seed": "timing_seed"}.get(k, k)] = v
+    if isinstance(d.get("fit"), Mapping):
+        for k, v in d.pop("fit").items():
+            flat[f"fit_{k}"] = v
     flat.update(d)
     known = {f.name for f in dataclasses.fields(StudySettings)}
     for k in flat:
         if k not in known:
             raise InputError(k, flat[k], f"unknown key; known: {sorted(known)}")
-    for k in ("rigs", "registrations"):
+    for k in ("rigs", "registrations", "fit_splits"):
         if k in flat:
             flat[k] = tuple(str(v) for v in flat[k])
-    if "angles_deg" in flat:
-        flat["angles_deg"] = tuple(float(v) for v in flat["angles_deg"])
+    for k in ("angles_deg", "fit_slice_sd_mm"):
+        if k in flat:
+            flat[k] = tuple(float(v) for v in flat[k])
     return StudySettings(**flat)
 
 
@@ -187,10 +214,16 @@ def _per_table_mae(rows: pd.DataFrame) -> dict[int, pd.DataFrame]:
     return {int(k): p1.mean_abs_error_per_angle(g) for k, g in rows.groupby("repeat")}
 
 
-def lab_report(by_source: dict[str, pd.DataFrame], tol: float) -> tuple[str, dict]:
+def lab_report(
+    by_source: dict[str, pd.DataFrame], tol: float, *, held_out: str | None = None
+) -> tuple[str, dict]:
     """Markdown of Table 3-1 beside the thesis's and the per-set-angle mean absolute errors,
     judged table by table (``repeat`` = table), and its summary per source (``n_tables``,
-    ``n_tables_within``, ``cells_inside_90``, ``mean_deg``, ``per_table_within``)."""
+    ``n_tables_within``, ``cells_inside_90``, ``mean_deg``, ``se_deg``, ``expected_within``,
+    ``n_cells_expected_within``, ``share_tables_within``, ``share_pairs_within``,
+    ``per_table_within``, ``held_out``). ``held_out`` (``pitch`` / ``roll``): also the rows
+    with that set angle at 75, the ones the ``thesis`` rig's fit left out: per table their mean
+    |error| per axis, beside the thesis's."""
     thesis = p1.thesis_table_3_1()
     ref = p1.mean_abs_error_per_angle(thesis)
     cols = list(ref.columns)
@@ -232,20 +265,75 @@ def lab_report(by_source: dict[str, pd.DataFrame], tol: float) -> tuple[str, dic
                      f"{within[:, i, j].mean():.0%})" for j in range(len(cols))]  # fmt: skip
             out.append(f"| {name} | {axis} | " + " | ".join(cells) + " |")
         n_pass = int(within.all(axis=(1, 2)).sum())
-        inside = int(((lo <= ref.loc[["roll", "pitch"], cols].to_numpy())
-                      & (ref.loc[["roll", "pitch"], cols].to_numpy() <= hi)).sum())  # fmt: skip
+        refv = ref.loc[["roll", "pitch"], cols].to_numpy()
+        inside = int(((lo <= refv) & (refv <= hi)).sum())
+        se = (
+            stack.std(0, ddof=1) / np.sqrt(len(stack))
+            if len(stack) > 1
+            else np.full_like(mean, np.nan)
+        )
+        exp_within = np.abs(mean - refv) <= tol
+        T = len(stack)
+        pairs = [
+            np.all(np.abs(stack[j] - stack[i]) <= tol) for i in range(T) for j in range(T) if i != j
+        ]
+        ceiling = float(np.mean(pairs)) if pairs else float("nan")
+        missed = [
+            f"{a} {c:g}"
+            for i, a in enumerate(("roll", "pitch"))
+            for j, c in enumerate(cols)
+            if not exp_within[i, j]
+        ]
         verdict.append(
-            f"- {name}: {n_pass} of {len(per)} tables within {tol:g} deg of the thesis at every "
-            f"set angle (roll and pitch); the thesis's value is inside our 90 % range in "
+            f"- {name}: expected per-angle MAE (mean over {T} tables, standard error "
+            f"{np.nanmax(se):.2f} deg at most) within {tol:g} deg of the thesis's in "
+            f"{int(exp_within.sum())} of {exp_within.size} cells"
+            + (f" (misses: {', '.join(missed)})" if missed else "")
+            + f"; single tables: {n_pass} of {T} tables within {tol:g} deg of the thesis at every "
+            f"set angle, roll and pitch ({n_pass / T:.0%}; one of our tables against another of "
+            f"the same rig: {ceiling:.0%}); the thesis's value is inside our 90 % range in "
             f"{inside} of {stack.shape[1] * stack.shape[2]} cells."
         )
         summary[name] = {
-            "n_tables": len(per), "n_tables_within": n_pass, "cells_inside_90": inside,
+            "n_tables": T, "n_tables_within": n_pass, "cells_inside_90": inside,
             "mean_deg": {a: dict(zip(cols, mean[i].round(3).tolist(), strict=True))
                          for i, a in enumerate(("roll", "pitch"))},
+            "se_deg": {a: dict(zip(cols, se[i].round(3).tolist(), strict=True))
+                       for i, a in enumerate(("roll", "pitch"))},
+            "expected_within": {a: dict(zip(cols, exp_within[i].tolist(), strict=True))
+                                for i, a in enumerate(("roll", "pitch"))},
+            "n_cells_expected_within": int(exp_within.sum()),
+            "share_tables_within": n_pass / T,
+            "share_pairs_within": ceiling,
             "per_table_within": within.all(axis=(1, 2)).tolist(),
         }  # fmt: skip
-    out += ["", "### Within tolerance, table by table", "", *verdict, ""]
+    if held_out is not None:
+        hrows = thesis[thesis[f"set_{held_out}_deg"] == 75.0]
+        out += ["", f"### The rows the fit held out (set {held_out} 75): mean |error| over them",
+                "", "Ours: mean over the tables (90 % range of one table); the thesis's value's "
+                "quantile among our tables.", "",
+                "| source | axis | thesis | ours | quantile |",
+                "|---|---|---|---|---|"]  # fmt: skip
+        for name, rows in by_source.items():
+            h = rows[rows[f"set_{held_out}_deg"] == 75.0]
+            rec = {}
+            for a in ("roll", "pitch"):
+                per = h[f"err_{a}_deg"].abs().groupby(h["repeat"]).mean().to_numpy()
+                th = float(hrows[f"err_{a}_deg"].abs().mean())
+                q = float(np.mean(per <= th))
+                lo_h, hi_h = np.quantile(per, [0.05, 0.95])
+                out.append(f"| {name} | {a} | {th:.2f} | {per.mean():.2f} ({lo_h:.2f}-{hi_h:.2f}) "
+                           f"| {q:.2f} |")  # fmt: skip
+                rec[a] = {"thesis": th, "mean": float(per.mean()), "lo": float(lo_h),
+                          "hi": float(hi_h), "thesis_quantile": q}  # fmt: skip
+            summary[name]["held_out"] = rec
+    out += ["", "### Within tolerance: the expected MAE per cell, and table by table", "",
+            f"Judged two ways: (1) the expected per-angle MAE of one table (our mean over the "
+            f"tables) within {tol:g} deg of the thesis's one-table value in each of the six "
+            f"(axis, set angle) cells; (2) the share of single tables within {tol:g} deg in all "
+            "six cells, beside the share one of our tables reaches against another table of the "
+            "same rig (what a rig reaches when the reference table is one draw of that rig).", "",
+            *verdict, ""]  # fmt: skip
     return "\n".join(out) + "\n", summary
 
 
@@ -386,6 +474,8 @@ def run(s: StudySettings, out_dir: str | Path, *, log: Callable[[str], Any] = pr
     """Run the study (module doc) and write its outputs into ``out_dir``; returns the summary."""
     from . import io
 
+    if s.task == "fit":
+        return fit_study(s, out_dir, log=log)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if s.dataset_path:
@@ -432,7 +522,9 @@ def run(s: StudySettings, out_dir: str | Path, *, log: Callable[[str], Any] = pr
         pd.concat([thesis[cols], ours[cols]], ignore_index=True).to_csv(
             out / "table_3_1.csv", index=False, float_format="%.2f"
         )
-        text, summary["lab"] = lab_report(by_source, float(s.tolerance_deg))
+        text, summary["lab"] = lab_report(
+            by_source, float(s.tolerance_deg), held_out=s.fit_splits[0]
+        )
         (out / "table_3_1.md").write_text(text)
         log(text)
         summary["n_failed"] = int((lab.status != "ok").sum())
@@ -448,4 +540,382 @@ def run(s: StudySettings, out_dir: str | Path, *, log: Callable[[str], Any] = pr
         log((out / "dbscan_timing.md").read_text())
         summary["dbscan_s"] = t.set_index("cloud").ours_s.to_dict()
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    return summary
+
+
+# ----------------------------------------------------------------------------------------------
+# the thesis rig's fit (task=fit)
+
+#: Held-out splits: ``pitch`` fits on Table 3-1's rows with set pitch 90 or 60 and predicts
+#: the three with set pitch 75; ``roll`` the same with set roll.
+FIT_SPLITS = ("pitch", "roll")
+_AXES = ("roll", "pitch")
+
+
+def estimation_bank(
+    *,
+    seed: int,
+    repeats: int,
+    slice_sd_mm: tuple[float, ...],
+    angles_deg: tuple[float, ...] = (90.0, 75.0, 60.0),
+    base: str = "thesis-assumed",
+    progress: bool = False,
+) -> pd.DataFrame:
+    """The pipeline's own angle errors with an exact manipulator, per slice-offset level.
+
+    For each level of ``slice_sd_mm`` the rig ``base`` with that slice-to-slice offset and the
+    manipulator exact (no offset, no per-pose error) scans ``repeats`` Table 3-1 grids
+    (:func:`pepperjax.sim.prototype1.lab_study`: in memory, the oracle segment; scan
+    ``(repeat, roll, pitch)`` seeded by ``(seed, repeat, roll, pitch)``, the same draws at every
+    level). Returns one row per scan: ``slice_sd_mm``, ``repeat``, ``status`` and Table 3-1's
+    columns (error = set - calculated, so here minus the estimation error).
+    """
+    from .sim import prototype1 as s1
+
+    frames = []
+    for level in slice_sd_mm:
+        rig = s1.RIGS[base].with_values(
+            name=f"bank-{level:g}",
+            slice_sd_mm=float(level),
+            servo_bias_deg=(0.0, 0.0),
+            servo_sd_deg=0.0,
+            servo_sd_axes_deg=None,
+        )
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            def bar(it, level=level):
+                return tqdm(
+                    it, total=int(repeats) * len(angles_deg) ** 2, desc=f"bank slice {level:g} mm"
+                )
+
+        df = s1.lab_study(seed=seed, repeats=repeats, rig=rig, angles_deg=angles_deg, progress=bar)
+        frames.append(df.assign(slice_sd_mm=float(level)))
+    return pd.concat(frames, ignore_index=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class RigFit:
+    """The fit of the manipulator and slice-offset errors to some rows of Table 3-1.
+
+    Model, per axis ``a`` (roll, pitch) and scan ``c`` (Table 3-1 angles, deg): the error
+    ``e = set - calculated = -(b_a + s_a z) + g_c``, where the manipulator stands at
+    ``true = set + b_a + s_a z`` (``z`` standard normal per scan and axis) and ``g_c`` is the
+    pipeline's own error at that setting (the estimation bank at slice-offset level
+    ``slice_sd_mm``). A pure angle offset of the target adds to the error exactly in this
+    approximation; ``g_c`` is taken as ``N(m_c, sigma_a^2)`` with ``m_c`` the bank's mean at
+    setting ``c`` and ``sigma_a^2`` its pooled within-setting variance (``K`` scans each), so
+    ``e_c - m_c ~ N(-b_a, s_a^2 + sigma_a^2 (1 + 1/K))``. Per level ``b_a`` and
+    ``V_a = s_a^2 + sigma_a^2 (1 + 1/K)`` are the REML estimates (closed form; ``V_a`` no less
+    than ``sigma_a^2 (1 + 1/K)``, i.e. ``s_a >= 0``).
+
+    Identifiability: the errors determine ``b_a`` and the total spread ``V_a``; the slice-offset
+    level only has an upper bound (above it the pipeline's own error is wider than the errors,
+    and the REML likelihood falls), and below it trades against ``s_a`` at an equal likelihood.
+    The level chosen is the largest one at which both axes' spread is not clipped (§3.2.4
+    reports "great slice-to-slice variations": as much of the spread to the sensor as the
+    errors allow); if there is none, the one of highest REML likelihood summed over both axes.
+
+    Fields: ``split`` (the held-out axis, :data:`FIT_SPLITS`), ``fit_rows`` / ``held_rows``
+    (Table 3-1 rows), ``slice_sd_mm``, ``bias_deg`` / ``sd_deg`` ((roll, pitch): ``b``, ``s``),
+    ``profile`` (one row per level: ``loglik``, ``b_*``, ``s_*``, ``sigma_*``), ``predicted``
+    (the held-out rows' predictive mean and std per axis, beside the thesis's).
+    """
+
+    split: str
+    fit_rows: pd.DataFrame
+    held_rows: pd.DataFrame
+    slice_sd_mm: float
+    bias_deg: tuple[float, float]
+    sd_deg: tuple[float, float]
+    profile: pd.DataFrame
+    predicted: pd.DataFrame
+
+
+def _bank_level(bank: pd.DataFrame, level: float) -> tuple[pd.DataFrame, dict, int]:
+    """Per-setting bank means (``err_*``), pooled within-setting variances per axis, and K."""
+    b = bank[(bank.slice_sd_mm == level) & (bank.status == "ok")]
+    keys = ["set_roll_deg", "set_pitch_deg"]
+    means = b.groupby(keys)[["err_roll_deg", "err_pitch_deg"]].mean()
+    var = {}
+    for a in _AXES:
+        dev = b[f"err_{a}_deg"] - b.groupby(keys)[f"err_{a}_deg"].transform("mean")
+        dof = len(b) - len(means)
+        var[a] = float(np.sum(dev**2) / max(dof, 1))
+    k = int(b.groupby(keys).size().min()) if len(b) else 0
+    return means, var, k
+
+
+def _split_rows(table: pd.DataFrame, split: str, held_angle: float = 75.0):
+    held = table[f"set_{split}_deg"] == held_angle
+    return table[~held], table[held]
+
+
+def fit_rig(
+    table: pd.DataFrame,
+    bank: pd.DataFrame,
+    *,
+    split: str | None = "pitch",
+    held_angle: float = 75.0,
+) -> RigFit:
+    """Fit the manipulator's per-axis offset and spread and the slice-offset level to the rows of
+    ``table`` (Table 3-1's columns; several rows per setting allowed) whose set ``split`` angle
+    is not ``held_angle``; predict the held-out rows (model: :class:`RigFit`). ``split=None``
+    fits every row (nothing held out). ``bank``: :func:`estimation_bank`.
+    """
+    if split is not None and split not in FIT_SPLITS:
+        raise InputError("split", split, f"expected one of {FIT_SPLITS} or None")
+    if split is None:
+        fit_rows, held = table, table.iloc[:0]
+    else:
+        fit_rows, held = _split_rows(table, split, held_angle)
+    if len(fit_rows) < 3:
+        raise InputError("table", len(fit_rows), "needs >= 3 rows to fit")
+    keys = ["set_roll_deg", "set_pitch_deg"]
+    prof, per_level = [], {}
+    for level in sorted(set(bank.slice_sd_mm)):
+        means, var, k = _bank_level(bank, level)
+        if k < 2:
+            continue
+        rec: dict[str, Any] = {"slice_sd_mm": float(level), "K": k, "loglik": 0.0}
+        for a in _AXES:
+            m = means.reindex(pd.MultiIndex.from_frame(fit_rows[keys]))[f"err_{a}_deg"]
+            r = fit_rows[f"err_{a}_deg"].to_numpy() - m.to_numpy()
+            n = len(r)
+            floor = var[a] * (1 + 1 / k)
+            S = float(np.sum((r - r.mean()) ** 2))
+            V = max(S / (n - 1), floor)
+            rec[f"free_{a}"] = bool(S / (n - 1) >= floor)
+            rec["loglik"] += -0.5 * ((n - 1) * np.log(2 * np.pi * V) + S / V + np.log(n))
+            rec.update(
+                {
+                    f"b_{a}": -float(r.mean()),
+                    f"s_{a}": float(np.sqrt(V - floor)),
+                    f"sigma_{a}": float(np.sqrt(var[a])),
+                    f"V_{a}": V,
+                    f"n_{a}": n,
+                }
+            )
+        prof.append(rec)
+        per_level[float(level)] = means
+    if not prof:
+        raise InputError("bank", len(bank), "no level with >= 2 ok scans per setting")
+    profile = pd.DataFrame(prof)
+    free = profile.free_roll & profile.free_pitch
+    if free.any():  # the largest level the errors' spread allows (see RigFit)
+        best = profile[free].sort_values("slice_sd_mm").iloc[-1]
+    else:
+        best = profile.loc[profile.loglik.idxmax()]
+    means = per_level[float(best.slice_sd_mm)]
+    pred = []
+    for r in held.itertuples():
+        rec = {"set_roll_deg": r.set_roll_deg, "set_pitch_deg": r.set_pitch_deg}
+        for a in _AXES:
+            m = float(means.loc[(r.set_roll_deg, r.set_pitch_deg), f"err_{a}_deg"])
+            V = float(best[f"V_{a}"])
+            rec.update(
+                {
+                    f"thesis_err_{a}_deg": getattr(r, f"err_{a}_deg"),
+                    f"pred_mean_{a}_deg": m - float(best[f"b_{a}"]),
+                    f"pred_sd_{a}_deg": float(np.sqrt(V * (1 + 1 / best[f"n_{a}"]))),
+                }
+            )
+        pred.append(rec)
+    return RigFit(
+        split=str(split),
+        fit_rows=fit_rows.reset_index(drop=True),
+        held_rows=held.reset_index(drop=True),
+        slice_sd_mm=float(best.slice_sd_mm),
+        bias_deg=(float(best.b_roll), float(best.b_pitch)),
+        sd_deg=(float(best.s_roll), float(best.s_pitch)),
+        profile=profile,
+        predicted=pd.DataFrame(pred),
+    )
+
+
+def fitted_rig(fit: RigFit, *, base: str = "thesis-assumed", name: str = "thesis-fit"):
+    """The rig profile ``base`` with the fitted slice offset and manipulator errors."""
+    from .sim import prototype1 as s1
+
+    return s1.RIGS[base].with_values(
+        name=name,
+        slice_sd_mm=round(fit.slice_sd_mm, 3),
+        servo_bias_deg=tuple(round(v, 2) for v in fit.bias_deg),
+        servo_sd_axes_deg=tuple(round(v, 2) for v in fit.sd_deg),
+    )
+
+
+def _assumed_prediction(held: pd.DataFrame, bank: pd.DataFrame) -> pd.DataFrame | None:
+    """The held-out rows' predictive mean/std under ``thesis-assumed`` (the same shortcut)."""
+    from .sim import prototype1 as s1
+
+    rig = s1.RIGS["thesis-assumed"]
+    if float(rig.slice_sd_mm) not in set(bank.slice_sd_mm):
+        return None
+    means, var, k = _bank_level(bank, float(rig.slice_sd_mm))
+    b = np.asarray(rig.servo_bias_deg, float)
+    s = s1.servo_sd_of(rig)
+    out = []
+    for r in held.itertuples():
+        rec = {"set_roll_deg": r.set_roll_deg, "set_pitch_deg": r.set_pitch_deg}
+        for i, a in enumerate(_AXES):
+            m = float(means.loc[(r.set_roll_deg, r.set_pitch_deg), f"err_{a}_deg"])
+            rec.update(
+                {
+                    f"thesis_err_{a}_deg": getattr(r, f"err_{a}_deg"),
+                    f"pred_mean_{a}_deg": m - b[i],
+                    f"pred_sd_{a}_deg": float(np.sqrt(s[i] ** 2 + var[a] * (1 + 1 / k))),
+                }
+            )
+        out.append(rec)
+    return pd.DataFrame(out)
+
+
+def _held_out_mae(pred: pd.DataFrame, *, n_draws: int = 20000, seed: int = 0) -> dict:
+    """Predictive mean and 90 % range of the held-out rows' mean |error| per axis (Gaussian
+    draws from ``pred``), the thesis's value and its predictive quantile."""
+    rng = np.random.default_rng(seed)
+    out = {}
+    for a in _AXES:
+        mu, sd = pred[f"pred_mean_{a}_deg"].to_numpy(), pred[f"pred_sd_{a}_deg"].to_numpy()
+        draws = np.abs(mu + sd * rng.standard_normal((n_draws, len(mu)))).mean(1)
+        th = float(pred[f"thesis_err_{a}_deg"].abs().mean())
+        lo, hi = np.quantile(draws, [0.05, 0.95])
+        out[a] = {
+            "thesis": th,
+            "pred_mean": float(draws.mean()),
+            "pred_lo": float(lo),
+            "pred_hi": float(hi),
+            "thesis_quantile": float(np.mean(draws <= th)),
+        }
+    return out
+
+
+def _fit_markdown(fits: list[RigFit], bank: pd.DataFrame, s: StudySettings) -> tuple[str, dict]:
+    md = [
+        "## The thesis rig's fit to Table 3-1 with held-out rows",
+        "",
+        f"Estimation bank: seed {s.fit_seed}, {s.fit_repeats} tables of 9 scans per slice-offset "
+        f"level ({', '.join(f'{v:g}' for v in s.fit_slice_sd_mm)} mm), manipulator exact, "
+        f"{int((bank.status == 'ok').sum())} of {len(bank)} scans ok. Model and estimates: "
+        "`pepperjax.prototype1_study.RigFit` (REML, closed form per level).",
+        "",
+    ]
+    summary: dict[str, Any] = {}
+    for fit in fits:
+        held_txt = (
+            "none" if not len(fit.held_rows) else f"set {fit.split} 75 ({len(fit.held_rows)} rows)"
+        )
+        md += [
+            f"### Split `{fit.split}`: fitted on {len(fit.fit_rows)} rows, held out {held_txt}",
+            "",
+            "| slice sd [mm] | REML log-lik | b roll | s roll | sigma roll | b pitch | s pitch | "
+            "sigma pitch |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for r in fit.profile.itertuples():
+            md.append(
+                f"| {r.slice_sd_mm:g} | {r.loglik:.2f} | {r.b_roll:.2f} | {r.s_roll:.2f} | "
+                f"{r.sigma_roll:.2f} | {r.b_pitch:.2f} | {r.s_pitch:.2f} | "
+                f"{r.sigma_pitch:.2f} |"
+            )
+        md += [
+            "",
+            f"Fitted: slice offset {fit.slice_sd_mm:g} mm, manipulator offset (roll, pitch) "
+            f"({fit.bias_deg[0]:.2f}, {fit.bias_deg[1]:.2f}) deg, per-pose std "
+            f"({fit.sd_deg[0]:.2f}, {fit.sd_deg[1]:.2f}) deg (b: true - set; sigma: the "
+            "pipeline's own error std at that level).",
+            "",
+        ]
+        rec: dict[str, Any] = {
+            "slice_sd_mm": fit.slice_sd_mm,
+            "bias_deg": fit.bias_deg,
+            "sd_deg": fit.sd_deg,
+            "profile": fit.profile.to_dict("records"),
+        }
+        if len(fit.held_rows):
+            preds = {"fitted": fit.predicted}
+            assumed = _assumed_prediction(fit.held_rows, bank)
+            if assumed is not None:
+                preds["thesis-assumed"] = assumed
+            md += [
+                "Held-out rows: the thesis's error beside the predictive mean +- std (deg):",
+                "",
+                "| set roll | set pitch | thesis err roll | "
+                + " | ".join(f"{k} roll" for k in preds)
+                + " | thesis err pitch | "
+                + " | ".join(f"{k} pitch" for k in preds)
+                + " |",
+                "|---|---|---|" + "---|" * len(preds) + "---|" + "---|" * len(preds),
+            ]
+            for i, r in fit.predicted.iterrows():
+                cells = [f"{r.set_roll_deg:g}", f"{r.set_pitch_deg:g}"]
+                for a in _AXES:
+                    cells.append(f"{r[f'thesis_err_{a}_deg']:.2f}")
+                    cells += [
+                        f"{p.iloc[i][f'pred_mean_{a}_deg']:.2f} +- "
+                        f"{p.iloc[i][f'pred_sd_{a}_deg']:.2f}"
+                        for p in preds.values()
+                    ]
+                md.append("| " + " | ".join(cells) + " |")
+            md += [
+                "",
+                "Held-out mean |error| (over the held-out rows): the thesis's, and the "
+                "predictive mean, 90 % range and the thesis's quantile in it:",
+                "",
+                "| rig | axis | thesis | predicted | 90 % range | thesis's quantile |",
+                "|---|---|---|---|---|---|",
+            ]
+            rec["held_out"] = {}
+            for name, p in preds.items():
+                h = _held_out_mae(p)
+                rec["held_out"][name] = h
+                for a in _AXES:
+                    md.append(
+                        f"| {name} | {a} | {h[a]['thesis']:.2f} | {h[a]['pred_mean']:.2f} | "
+                        f"{h[a]['pred_lo']:.2f}-{h[a]['pred_hi']:.2f} | "
+                        f"{h[a]['thesis_quantile']:.2f} |"
+                    )
+            md.append("")
+        summary[fit.split] = rec
+    return "\n".join(md) + "\n", summary
+
+
+def fit_study(s: StudySettings, out_dir: str | Path, *, log: Callable[[str], Any] = print) -> dict:
+    """``task=fit``: the estimation bank (cached in ``cache_dir``), :func:`fit_rig` on Table 3-1
+    for every split of ``fit_splits`` and on all rows, written to ``out_dir``:
+    ``estimation_bank.csv``, ``rig_fit.md``, ``rig_fit.json`` (the first split's values are the
+    ``thesis`` rig's)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    key = json.dumps([s.fit_seed, s.fit_repeats, list(s.fit_slice_sd_mm), list(s.angles_deg), 1])
+    tag = hashlib.sha256(key.encode()).hexdigest()[:10]
+    cache = Path(s.cache_dir).expanduser() / f"prototype1-bank-s{s.fit_seed}-{tag}.csv"
+    if cache.exists():
+        bank = pd.read_csv(cache)
+    else:
+        log(f"simulating the estimation bank ({cache})")
+        bank = estimation_bank(
+            seed=s.fit_seed,
+            repeats=s.fit_repeats,
+            slice_sd_mm=s.fit_slice_sd_mm,
+            angles_deg=s.angles_deg,
+            progress=s.progress,
+        )
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        bank.to_csv(cache, index=False)
+    bank.to_csv(out / "estimation_bank.csv", index=False, float_format="%.4f")
+    table = p1.thesis_table_3_1()
+    fits = [fit_rig(table, bank, split=sp) for sp in s.fit_splits]
+    fits.append(dataclasses.replace(fit_rig(table, bank, split=None), split="all rows"))
+    text, summary = _fit_markdown(fits, bank, s)
+    rig = fitted_rig(fits[0])
+    text += (
+        f"\nThe `thesis` rig (split `{fits[0].split}`): slice_sd_mm {rig.slice_sd_mm}, "
+        f"servo_bias_deg {rig.servo_bias_deg}, servo_sd_axes_deg {rig.servo_sd_axes_deg}.\n"
+    )
+    (out / "rig_fit.md").write_text(text)
+    (out / "rig_fit.json").write_text(json.dumps(summary, indent=2, default=float))
+    log(text)
     return summary

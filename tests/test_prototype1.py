@@ -166,6 +166,14 @@ def test_lab_report_judges_table_by_table():
     assert summ["off"]["per_table_within"] == [True, False]
     assert "| thesis | roll | 1.75 | 4.58 | 2.65 |" in md
     assert "1 of 2 tables within 2 deg" in md
+    # the expected MAE per cell: the mean over the tables (roll +1.5 in "off": still within 2)
+    assert summ["same"]["n_cells_expected_within"] == 6
+    assert summ["off"]["n_cells_expected_within"] == 6
+    assert summ["same"]["share_pairs_within"] == 1.0 and summ["off"]["share_pairs_within"] == 0.0
+    # the held-out rows (set pitch 75): the thesis's own mean |error| there, ours beside it
+    _, summ = study.lab_report({"same": two}, 2.0, held_out="pitch")
+    h = summ["same"]["held_out"]["pitch"]
+    assert h["thesis"] == pytest.approx((5.67 + 2.96 + 3.49) / 3) and h["mean"] == h["thesis"]
 
 
 def test_settings_and_pipeline_options_refuse_unknown_keys():
@@ -266,3 +274,77 @@ def test_commands_simulate_estimate_and_tables_on_a_tiny_dataset(tmp_path):
     assert tuple(table.columns) == ("source", "table", *p1.TABLE_3_1_COLUMNS)
     assert set(table.source) == {"thesis", "thesis (icp)"} and len(table) == 9 + 1
     assert cli.main(["simulate", "prototype1", f"out_dir={data}", "scenario.rig=nope"]) != 0
+
+
+def _synthetic_bank(rng, levels, K, sigma, means):
+    rows = []
+    for level in levels:
+        for (r, p), (mr, mp) in means.items():
+            sr, sp = sigma(level)
+            for k in range(K):
+                rows.append(dict(slice_sd_mm=level, repeat=k, status="ok", set_roll_deg=r,
+                                 set_pitch_deg=p, err_roll_deg=mr + sr * rng.standard_normal(),
+                                 err_pitch_deg=mp + sp * rng.standard_normal()))  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def test_rig_fit_recovers_known_parameters_from_simulated_tables():
+    # the fit's own model, known values: slice level 2, offset (1.5, -3.0), spread (2.0, 1.5);
+    # the pipeline's error std grows with the slice level (pitch faster), per-setting means
+    rng = np.random.default_rng(11)
+    grid = [(r, p) for r in s1.SET_ANGLES_DEG for p in s1.SET_ANGLES_DEG]
+    means = {rp: tuple(rng.normal(scale=0.7, size=2)) for rp in grid}
+
+    def sigma(level):
+        return 0.5 + 0.1 * level, 0.6 + 0.6 * level
+
+    bank = _synthetic_bank(rng, (0.0, 2.0, 4.0), 30, sigma, means)
+    b, sd, level = np.array([1.5, -3.0]), np.array([2.0, 1.5]), 2.0
+    rows = []
+    for k in range(40):  # 40 tables of 9 scans
+        for r, p in grid:
+            g = np.array(means[(r, p)]) + np.array(sigma(level)) * rng.standard_normal(2)
+            e = -(b + sd * rng.standard_normal(2)) + g
+            rows.append(dict(set_roll_deg=r, set_pitch_deg=p, err_roll_deg=e[0],
+                             err_pitch_deg=e[1], repeat=k))  # fmt: skip
+    table = pd.DataFrame(rows)
+    for split in ("pitch", None):
+        fit = study.fit_rig(table, bank, split=split)
+        assert fit.slice_sd_mm == level
+        np.testing.assert_allclose(fit.bias_deg, b, atol=0.4)
+        np.testing.assert_allclose(fit.sd_deg, sd, atol=0.4)
+    # the held-out rows (set pitch 75) are predicted, not fitted
+    fit = study.fit_rig(table, bank, split="pitch")
+    assert len(fit.held_rows) == 120 and set(fit.held_rows.set_pitch_deg) == {75.0}
+    assert set(fit.fit_rows.set_pitch_deg) == {90.0, 60.0}
+    z = (fit.predicted.thesis_err_pitch_deg - fit.predicted.pred_mean_pitch_deg) / (
+        fit.predicted.pred_sd_pitch_deg
+    )
+    assert abs(z.mean()) < 0.3 and 0.8 < z.std() < 1.2  # calibrated on the held-out rows
+    with pytest.raises(InputError, match="split"):
+        study.fit_rig(table, bank, split="yaw")
+
+
+def test_manipulator_spread_per_axis():
+    rig = s1.Prototype1Rig(servo_bias_deg=(1.0, -2.0), servo_sd_axes_deg=(0.0, 3.0))
+    m = s1.lab_measurement(75.0, 60.0, rng=np.random.default_rng(8), rig=rig)
+    assert m.true_roll_deg == 76.0 and m.true_pitch_deg != 58.0
+    assert s1.RIGS["thesis"].sources["servo_sd_axes_deg"].startswith("fitted")
+    with pytest.raises(InputError, match="servo_sd_axes_deg"):
+        s1.Prototype1Rig(servo_sd_axes_deg=(1.0, -1.0))
+
+
+@pytest.mark.slow
+def test_rig_fit_recovers_a_simulated_rig():
+    # the real pipeline: a bank at slice levels 0 and 6 mm (one setting), and 8 one-setting
+    # tables of a rig with offset (2, -3) deg and 6 mm slice offsets
+    bank = study.estimation_bank(seed=21, repeats=4, slice_sd_mm=(0.0, 6.0), angles_deg=(75.0,))
+    rig = s1.RIGS["thesis-assumed"].with_values(servo_bias_deg=(2.0, -3.0), slice_sd_mm=6.0,
+                                                 servo_sd_axes_deg=(0.0, 0.0))  # fmt: skip
+    table = s1.lab_study(seed=22, repeats=8, rig=rig, angles_deg=(75.0,))
+    fit = study.fit_rig(table, bank, split=None)
+    np.testing.assert_allclose(fit.bias_deg, [2.0, -3.0], atol=1.5)
+    # the total pitch spread is the pipeline's own at 6 mm (the level itself is only bounded)
+    own = bank[bank.slice_sd_mm == 6.0].err_pitch_deg.std()
+    best = fit.profile.set_index("slice_sd_mm").loc[fit.slice_sd_mm]
+    assert 0.5 * own < np.sqrt(best.V_pitch) < 2.0 * own

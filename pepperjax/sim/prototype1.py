@@ -27,8 +27,11 @@ Rig profiles (:class:`~pepperjax.sim.profiles.RigProfile`, fields read here): ``
 (None: the UG01 datasheet, +-30 mm as 3 sigma), ``range_bias_mm``, ``slice_sd_mm`` (one range
 offset per slice), ``incidence_bias_mm``, ``slider_sd_mm`` (std of each hand-made step of the
 slider; the steps accumulate, the estimator assumes exact 2.5 mm), ``servo_bias_deg`` and
-``servo_sd_deg`` (the manipulator's (roll, pitch) offset and per-pose error, Table 3-1 angles:
-true = set + bias + noise). :data:`RIGS` holds ``ideal`` and ``thesis``.
+``servo_sd_deg`` (the manipulator's (roll, pitch) offset and per-pose error std; a
+:class:`Prototype1Rig`'s ``servo_sd_axes_deg`` gives the std per axis; Table 3-1 angles:
+true = set + bias + noise). :data:`RIGS` holds ``ideal``,
+``thesis`` (fitted to Table 3-1's rows with set pitch 90 and 60) and ``thesis-assumed`` (the
+values before the fit).
 
 Datasets. :func:`write_dataset` writes both tests in the dataset format
 (:class:`pepperjax.io.DatasetWriter`, one MCAP file per measurement, with
@@ -58,11 +61,13 @@ __all__ = [
     "SET_ANGLES_DEG",
     "LabCylinder",
     "LabMeasurement",
+    "Prototype1Rig",
     "camera_of",
     "greenhouse_measurement",
     "lab_measurement",
     "lab_study",
     "lab_test",
+    "servo_sd_of",
     "simulate_settings",
     "to_measurement",
     "write_dataset",
@@ -71,24 +76,76 @@ __all__ = [
 #: Table 3-1's set angles (deg, 90 = upright).
 SET_ANGLES_DEG = (90.0, 75.0, 60.0)
 
+
+@dataclass(frozen=True)
+class Prototype1Rig(RigProfile):
+    """A :class:`~pepperjax.sim.profiles.RigProfile` whose manipulator spread may differ per
+    axis: ``servo_sd_axes_deg`` (roll, pitch; deg) replaces ``servo_sd_deg`` when given."""
+
+    servo_sd_axes_deg: tuple[float, float] | None = None
+
+    def __post_init__(self):
+        super().__post_init__()
+        v = self.servo_sd_axes_deg
+        if v is not None and (np.shape(v) != (2,) or np.any(np.asarray(v, float) < 0)):
+            raise InputError("servo_sd_axes_deg", v, "expected (roll, pitch) >= 0")
+
+
+def servo_sd_of(rig: RigProfile) -> np.ndarray:
+    """The manipulator's per-pose error std (roll, pitch) of a rig profile (deg)."""
+    axes = getattr(rig, "servo_sd_axes_deg", None)
+    return np.asarray(axes if axes is not None else (rig.servo_sd_deg,) * 2, float)
+
+
+_ASSUMED_SOURCES = {
+    "beam_noise_mm": "datasheet: URG-04LX-UG01 +-30 mm to 1 m, read as 3 sigma",
+    "incidence_bias_mm": "assumed: Prototype II's value",
+    "slider_sd_mm": "assumed: hand-moved by a teaching box (§3.2.1), no encoder",
+}
+
+#: The rig before the fit (``thesis-assumed``): documented and assumed values, the offset the
+#: mean of the whole of Table 3-1. Kept to compare with the fitted ``thesis`` rig.
+_THESIS_ASSUMED = Prototype1Rig(
+    name="thesis-assumed",
+    slice_sd_mm=6.0,
+    incidence_bias_mm=8.0,
+    slider_sd_mm=0.5,
+    servo_bias_deg=(1.21, 4.16),
+    servo_sd_deg=2.5,
+    sources={
+        **_ASSUMED_SOURCES,
+        "slice_sd_mm": "assumed: §3.2.4 'great slice-to-slice variations', 3x Prototype II's",
+        "servo_bias_deg": "from Table 3-1: mean (calculated - set) of all 9 rows, roll and pitch",
+        "servo_sd_deg": "assumed: a hand-set 2-DOF manipulator (Table 3-1 roll spread 3.5)",
+    },
+)
+
+#: The ``thesis`` rig: ``thesis-assumed`` with its unknown error sources fitted
+#: (:func:`pepperjax.prototype1_study.fit_rig`, ``pepperjax prototype1 task=fit``) on the six
+#: Table 3-1 rows with set pitch 90 or 60 (the three with set pitch 75 held out), estimation
+#: bank seed 10, 6 tables per slice-offset level; docs/prototype1.md lists the fit.
+_THESIS_FITTED = dict(
+    slice_sd_mm=0.0,
+    servo_bias_deg=(1.41, 4.72),
+    servo_sd_axes_deg=(3.11, 0.0),
+)
+
 RIGS: dict[str, RigProfile] = {
     "ideal": RigProfile(name="ideal"),
-    "thesis": RigProfile(
+    "thesis": Prototype1Rig(
         name="thesis",
-        slice_sd_mm=6.0,
         incidence_bias_mm=8.0,
         slider_sd_mm=0.5,
-        servo_bias_deg=(1.21, 4.16),
-        servo_sd_deg=2.5,
+        **_THESIS_FITTED,
         sources={
-            "beam_noise_mm": "datasheet: URG-04LX-UG01 +-30 mm to 1 m, read as 3 sigma",
-            "slice_sd_mm": "assumed: §3.2.4 'great slice-to-slice variations', 3x Prototype II's",
-            "incidence_bias_mm": "assumed: Prototype II's value",
-            "slider_sd_mm": "assumed: hand-moved by a teaching box (§3.2.1), no encoder",
-            "servo_bias_deg": "fitted: mean (calculated - set) of Table 3-1, roll and pitch",
-            "servo_sd_deg": "assumed: a hand-set 2-DOF manipulator (Table 3-1 roll spread 3.5)",
+            **_ASSUMED_SOURCES,
+            "slice_sd_mm": "fitted (Table 3-1 rows with set pitch 90, 60; profile over 0/1.5/3/6)",
+            "servo_bias_deg": "fitted (Table 3-1 rows with set pitch 90, 60), roll and pitch",
+            "servo_sd_axes_deg": "fitted (Table 3-1 rows with set pitch 90, 60), roll and pitch",
+            "servo_sd_deg": "not read: servo_sd_axes_deg gives the std per axis",
         },
     ),
+    "thesis-assumed": _THESIS_ASSUMED,
 }
 
 # the thesis's printed fits under Fig. 3-6/3-7 (§3.2.3): model -> laser frame
@@ -365,9 +422,9 @@ def lab_measurement(
         if not np.isfinite(v):
             raise InputError(name, v, "must be finite")
     bias = np.asarray(rig.servo_bias_deg, float)
-    sd = rig.servo_sd_deg if noise else 0.0
-    true_roll = set_roll_deg + bias[0] + sd * rng.standard_normal()
-    true_pitch = set_pitch_deg + bias[1] + sd * rng.standard_normal()
+    sd = servo_sd_of(rig) * (1.0 if noise else 0.0)
+    true_roll = set_roll_deg + bias[0] + sd[0] * rng.standard_normal()
+    true_pitch = set_pitch_deg + bias[1] + sd[1] * rng.standard_normal()
     R = np.asarray(
         geometry.matrix_from_euler(np.radians(90 - true_roll), np.radians(90 - true_pitch), 0.0),
         np.float64,
