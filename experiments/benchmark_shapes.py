@@ -11,24 +11,34 @@ fit + stem) and the whole measurement, medians per model and their ratios agains
 
 from __future__ import annotations
 
-import os
 import sys
 
 import numpy as np
 
-from pepperjax import io, pipeline
+from pepperjax import pipeline
 from pepperjax.models import TruncatedCone
 from pepperjax.shapes import superellipsoid_model
-from pepperjax.sim import builtin, profiles
+
+
+def _dataset(seed: int, n_fruits: int, name: str = "angle_test"):
+    """The dataset ``pepperjax estimate dataset=<name> rig=ideal dataset.seed=<seed>
+    dataset.n_fruits=<n_fruits>`` opens (the same cache key; PEPPERJAX_CACHE as the app)."""
+    from hydra import compose, initialize_config_dir
+
+    from pepperjax.config import to_plain
+    from pepperjax.config._run import open_measurements
+    from pepperjax_apps.cli import config_dir
+
+    with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
+        over = [f"dataset={name}", "rig=ideal", f"dataset.seed={seed}",
+                f"dataset.n_fruits={n_fruits}"]
+        cfg = compose("estimate", overrides=over)
+    plain = to_plain(cfg)
+    return open_measurements(plain["dataset"], rig=plain.get("rig"))[0]
 
 
 def main(seed: int = 5, n_fruits: int = 3, n_meas: int = 30) -> None:
-    path = builtin.builtin_dataset(
-        "angle_test", seed=seed, n_fruits=n_fruits,
-        cache_dir=os.path.expanduser(os.environ.get("PEPPERJAX_CACHE", "~/.cache/pepperjax")),
-        **profiles.dataset_options(profiles.from_config({"name": "ideal"})),
-    )  # fmt: skip
-    ds = io.open_dataset(path)
+    ds = _dataset(seed, n_fruits)
     ids = list(ds.ids)[:: max(1, len(ds.ids) // n_meas)][:n_meas]
     cases = {
         "cone rigid": (TruncatedCone(), "rigid"),

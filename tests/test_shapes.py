@@ -187,22 +187,23 @@ def test_fit_recovers_shape_and_pose_from_a_noisy_partial_view():
 @pytest.mark.slow
 def test_fit_gradients_against_finite_differences():
     _, _, X, ym, init, prior = _view()
+    c = jnp.mean(X[ym], axis=0)
 
-    def top(shift, scale):
-        c = jnp.mean(X[ym], axis=0)
-        Xs = (X - c) * scale + c + shift
+    def top(p):  # p = (shift x, y, z, scale about the centroid)
+        Xs = (X - c) * p[3] + c + p[:3]
         fit = fit_shape_pose(Xs, init, prior, x_mask=ym, rtol=1e-6, atol=1e-6, max_steps=100)
         return stem.cutting_point(fit.transform, fit.model, 10.0)
 
-    zero, one = jnp.zeros(3), jnp.asarray(1.0)
+    p0 = jnp.array([0.0, 0.0, 0.0, 1.0])
+    # one forward-mode pass through both LM stages (implicit JVP): one compile for all four
+    J = np.asarray(jax.jacfwd(top)(p0))
     # moving every point moves the cutting point with it: d cp / d shift = I
-    J = jax.jacrev(top, argnums=0)(zero, one)
-    np.testing.assert_allclose(np.asarray(J), np.eye(3), atol=0.03)
+    np.testing.assert_allclose(J[:, :3], np.eye(3), atol=0.03)
     # scaling the points about their centroid: implicit derivative against central differences
-    g = np.asarray(jax.jacrev(top, argnums=1)(zero, one))
     h = 0.01
-    fd = (np.asarray(top(zero, one + h)) - np.asarray(top(zero, one - h))) / (2 * h)
-    assert np.linalg.norm(g - fd) < 0.05 * np.linalg.norm(fd) + 0.5
+    dp = jnp.array([0.0, 0.0, 0.0, h])
+    fd = (np.asarray(top(p0 + dp)) - np.asarray(top(p0 - dp))) / (2 * h)
+    assert np.linalg.norm(J[:, 3] - fd) < 0.05 * np.linalg.norm(fd) + 0.5
 
 
 @pytest.mark.slow

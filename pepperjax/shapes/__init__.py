@@ -6,7 +6,8 @@ least-squares fit started from CPD) with its :class:`ShapePrior` and :class:`Joi
 coordinates :func:`shape_coords` / :func:`shape_from_coords`, the pipeline model
 :class:`JointSuperellipsoid` (built by :func:`superellipsoid_model`, the ``model=superellipsoid``
 config) with the twin population's prior :data:`TWIN_PRIOR` (:func:`population_prior`,
-:func:`fruit_surface_samples`).
+:func:`fruit_surface_samples`), and the Laplace posterior of the joint fit
+:func:`joint_laplace` (:class:`JointLaplace`; ``posterior=laplace`` with this model).
 """
 
 from ._joint import JointFit, ShapePrior, fit_shape_pose, shape_coords, shape_from_coords
@@ -17,16 +18,19 @@ from ._model import (
     population_prior,
     superellipsoid_model,
 )
+from ._posterior import JointLaplace, joint_laplace
 from ._superellipsoid import Superellipsoid
 
 __all__ = [
     "TWIN_PRIOR",
     "JointFit",
+    "JointLaplace",
     "JointSuperellipsoid",
     "ShapePrior",
     "Superellipsoid",
     "fit_shape_pose",
     "fruit_surface_samples",
+    "joint_laplace",
     "population_prior",
     "shape_coords",
     "shape_from_coords",

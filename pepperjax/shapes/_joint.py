@@ -79,22 +79,36 @@ def shape_from_coords(z: Float[Array, " 6"]) -> Superellipsoid:
 
 
 class ShapePrior(eqx.Module):
-    """Independent Gaussian prior on the shape coordinates of :func:`shape_coords`.
+    """Gaussian prior on the shape coordinates of :func:`shape_coords`.
 
     Attributes
     ----------
     mean, sd : (6,)
         Mean and standard deviation of ``log a, log b, log length, logit e1, logit e2,
         atanh taper``.
+    corr_chol : (6, 6), optional
+        Lower Cholesky factor of their correlation matrix (None: independent). The population's
+        correlation ties the depth semi-axis ``a``, which a view of the front half constrains
+        least, to the width ``b``, which it constrains best.
     """
 
     mean: Float[Array, " 6"]
     sd: Float[Array, " 6"]
+    corr_chol: Float[Array, "6 6"] | None = None
 
     @property
     def model(self) -> Superellipsoid:
         """The prior-mean shape."""
         return shape_from_coords(self.mean)
+
+    def residual(self, z: Float[Array, " 6"]) -> Float[Array, " 6"]:
+        """Whitened prior residual: ``(z - mean) / sd``, decorrelated by ``corr_chol`` when set
+        (the Cholesky factor ``C = L L^T`` of the correlation), so its squared norm is the
+        Mahalanobis distance."""
+        u = (z - self.mean) / self.sd
+        if self.corr_chol is None:
+            return u
+        return jax.scipy.linalg.solve_triangular(self.corr_chol, u, lower=True)
 
 
 class JointFit(eqx.Module):
@@ -152,7 +166,7 @@ def _residuals(theta: Array, args: tuple) -> tuple[Array, Array]:
     model = shape_from_coords(theta[6:])
     q = (X - t) @ R  # rows R^T (x - t)
     d = jax.vmap(model._signed_one)(q)
-    return w * _cauchy_residual(d, c), (theta[6:] - prior.mean) / prior.sd
+    return w * _cauchy_residual(d, c), prior.residual(theta[6:])
 
 
 _SCALE_DIRS = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)  # a common scale moves log a, log b, log L

@@ -27,7 +27,15 @@ from jaxtyping import Array, ArrayLike, Bool, Float
 
 from .._errors import InputError
 from ..geometry import Transform
-from ._joint import ShapePrior, _cauchy_residual, fit_shape_pose, shape_coords, shape_from_coords
+from ._joint import (
+    JointFit,
+    ShapePrior,
+    _cauchy_residual,
+    fit_shape_pose,
+    shape_coords,
+    shape_from_coords,
+)
+from ._posterior import PARAM_NAMES, JointLaplace, joint_laplace
 from ._superellipsoid import Superellipsoid
 
 __all__ = ["TWIN_PRIOR", "JointSuperellipsoid", "fruit_surface_samples", "population_prior",
@@ -51,12 +59,16 @@ class JointSuperellipsoid(eqx.Module):
         Shape prior; its mean is the shape CPD registers.
     noise_mm, loss_scale_mm, n_eff : float
         See :func:`pepperjax.shapes.fit_shape_pose`.
+    discrepancy_mm : (3,)
+        Standard deviation (depth, side, axis of the fruit, mm) of the constant discrepancy term
+        :meth:`stem_posterior` adds to the Laplace posterior (docs/fruit_models.md).
     """
 
     prior: ShapePrior
     noise_mm: float = eqx.field(static=True, default=2.0)
     loss_scale_mm: float = eqx.field(static=True, default=1.5)
     n_eff: float = eqx.field(static=True, default=30.0)
+    discrepancy_mm: tuple[float, float, float] = eqx.field(static=True, default=(0.0, 0.0, 0.0))
 
     @property
     def mean(self) -> Superellipsoid:
@@ -84,6 +96,24 @@ class JointSuperellipsoid(eqx.Module):
         """
         return self.mean.surface_distance(points)
 
+    def refine_fit(
+        self, transform: Transform, points: Float[ArrayLike, "N 3"]
+    ) -> tuple[JointFit, Array, Array]:
+        """The joint fit of :meth:`refine` and the padded points and mask it was run on."""
+        P = np.asarray(points, np.float32)
+        if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0:
+            raise InputError("points", points, "expected a non-empty (N, 3) cluster")
+        n = len(P)
+        X = np.zeros((-(-n // 1024) * 1024, 3), np.float32)
+        X[:n] = P
+        X[n:] = P.mean(axis=0)
+        X, mask = jnp.asarray(X), jnp.asarray(np.arange(len(X)) < n)
+        fit = fit_shape_pose(
+            X, transform, self.prior, x_mask=mask,
+            noise_mm=self.noise_mm, loss_scale_mm=self.loss_scale_mm, n_eff=self.n_eff,
+        )  # fmt: skip
+        return fit, X, mask
+
     def refine(
         self, transform: Transform, points: Float[ArrayLike, "N 3"]
     ) -> tuple[Superellipsoid, Transform]:
@@ -95,19 +125,47 @@ class JointSuperellipsoid(eqx.Module):
         Returns ``(model, transform)`` for :func:`pepperjax.stem.estimate_stem`. A fit that did
         not converge keeps its last iterate (finite; the stem stage checks it).
         """
-        P = np.asarray(points, np.float32)
-        if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0:
-            raise InputError("points", points, "expected a non-empty (N, 3) cluster")
-        n = len(P)
-        X = np.zeros((-(-n // 1024) * 1024, 3), np.float32)
-        X[:n] = P
-        X[n:] = P.mean(axis=0)
-        mask = np.arange(len(X)) < n
-        fit = fit_shape_pose(
-            jnp.asarray(X), transform, self.prior, x_mask=jnp.asarray(mask),
-            noise_mm=self.noise_mm, loss_scale_mm=self.loss_scale_mm, n_eff=self.n_eff,
-        )  # fmt: skip
+        fit, _, _ = self.refine_fit(transform, points)
         return fit.model, fit.transform
+
+    def laplace(
+        self, transform: Transform, points: Float[ArrayLike, "N 3"], *, delta_mm: float = 10.0,
+        delta_sd_mm: float = 0.0,
+    ) -> JointLaplace:
+        """The fit of :meth:`refine` and its Laplace posterior (:func:`joint_laplace`: pose and
+        shape together, carried to the cutting point; no discrepancy term)."""
+        fit, X, mask = self.refine_fit(transform, points)
+        return joint_laplace(X, fit, self.prior, x_mask=mask, noise_mm=self.noise_mm,
+                             loss_scale_mm=self.loss_scale_mm, n_eff=self.n_eff,
+                             delta_mm=delta_mm, delta_sd_mm=delta_sd_mm)
+
+    def stem_posterior(self, estimate: Any, settings: Any, *, platform: Any = None) -> Any:
+        """The ``posterior=laplace`` result (:class:`pepperjax.posterior.StemPosterior`) of a
+        pipeline estimate made with this model: :meth:`laplace` from the estimate's CPD start,
+        the stem distance's prior of ``settings.prior``, and this model's own constant
+        discrepancy :attr:`discrepancy_mm` (depth, side, axis; the cone's fitted terms in
+        ``settings`` do not apply to this model) added in the fruit's local frame."""
+        import time
+
+        from ..posterior._discrepancy import Tails
+        from ..posterior._model import local_frame
+        from ..posterior._result import Diagnostics, PosteriorStatus, build_posterior
+
+        t0 = time.perf_counter()
+        pr = settings.prior
+        lap = self.laplace(estimate.result.transform, estimate.points,
+                           delta_mm=float(pr.delta_mean), delta_sd_mm=float(pr.delta_sd))
+        status = PosteriorStatus.OK if lap.pd else PosteriorStatus.HESSIAN_NOT_PD
+        pe = lap.cp if estimate.cutting_point is None else np.asarray(estimate.cutting_point)
+        return build_posterior(
+            "laplace", point_estimate=pe, axis_mean=lap.axis,
+            local=np.asarray(local_frame(jnp.asarray(lap.axis))),
+            discrepancy=(np.zeros(3), np.asarray(self.discrepancy_mm, float)), tails=Tails(),
+            features=None, capture_radius=settings.capture_radius_mm, platform=platform,
+            theta_mean=lap.theta, theta_cov=lap.theta_cov, param_names=PARAM_NAMES,
+            diagnostics=Diagnostics(status=status, seconds=time.perf_counter() - t0),
+            cp_mean=lap.cp, cp_cov=lap.cp_cov, seed=settings.seed,
+        )  # fmt: skip
 
 
 def superellipsoid_model(
@@ -122,6 +180,7 @@ def superellipsoid_model(
     noise_mm: float = 2.0,
     loss_scale_mm: float = 1.5,
     n_eff: float = 30.0,
+    discrepancy_mm: Sequence[float] = (0.0, 0.0, 0.0),
 ) -> JointSuperellipsoid:
     """A :class:`JointSuperellipsoid` from flat settings (the ``model=superellipsoid`` config).
 
@@ -140,8 +199,11 @@ def superellipsoid_model(
             if not (np.isfinite(v) and v > 0):
                 raise InputError(name, v, "must be a positive finite number")
             sd[sl] = v
+    disc = tuple(float(v) for v in discrepancy_mm)
+    if len(disc) != 3 or not all(np.isfinite(v) and v >= 0 for v in disc):
+        raise InputError("discrepancy_mm", discrepancy_mm, "expected 3 finite values >= 0 (mm)")
     return JointSuperellipsoid(ShapePrior(mean, jnp.asarray(sd)), float(noise_mm),
-                               float(loss_scale_mm), float(n_eff))
+                               float(loss_scale_mm), float(n_eff), disc)
 
 
 def fruit_surface_samples(fruit: Any, spacing_mm: float = 1.5, n_max: int = 3000,
