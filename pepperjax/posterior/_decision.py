@@ -190,6 +190,8 @@ def posterior_of(
     """The configured posterior of one fitted estimate (its CPD result as the reference)."""
     if settings.method is None:
         raise InputError("posterior.method", "none", "no posterior method configured")
+    if hasattr(model, "stem_posterior"):  # a model with its own posterior (pepperjax.shapes)
+        return model.stem_posterior(estimate, settings, platform=platform)
     return stem_posterior(
         estimate.points,
         reference_of(estimate),
