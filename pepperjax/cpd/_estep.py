@@ -87,24 +87,24 @@ def estep_dense(
     # Shift by the row max unless the outlier constant bounds the denominator: with c > e^-60,
     # a row whose kernels all underflow (< e^-87 in float32) has P < e^-27, i.e. zero anyway.
     shift = ~(log_c > -60.0)
-    # logk[m, n] = ya[m] . [x_n, 1] - |x_n|^2 / (2 sigma2)
-    ya = jnp.concatenate(
-        [TY * (2.0 * inv2s), (-inv2s * jnp.sum(TY * TY, axis=1)
-                              + jnp.where(y_mask, 0.0, _MASK_BIAS))[:, None]],
-        axis=1,
-    )
+    # logk[n, m] = x_n . ya[:, m] + yc[m] + xc[n], the exponent -|x_n - TY_m|^2 / (2 sigma2)
+    # (eq. 7) in matmul form. Structure of arrays: the model's three coordinates and its
+    # constant term as contiguous (M,) rows, so the fused exp loop reads four unit-stride
+    # vectors (an (M, 4) layout makes it gather with stride 4: ~1.4x slower on CPU).
+    ya = (TY * (2.0 * inv2s)).T  # (3, M)
+    yc = -inv2s * jnp.sum(TY * TY, axis=1) + jnp.where(y_mask, 0.0, _MASK_BIAS)
+    xc = -inv2s * jnp.sum(Xp * Xp, axis=1)  # (N_pad,)
 
     def body(carry, blk):
         P1, PX, nll = carry
-        xb, mb = blk
-        xa = jnp.concatenate([xb, jnp.ones_like(xb[:, :1])], axis=1)
-        # (block, M) layout: the reductions run over the contiguous model axis.
-        # the four outer products as elementwise work: XLA fuses them with the exp below
+        xb, mb, xcb = blk
+        # (block, M) layout: the reductions run over the contiguous model axis; the three
+        # outer products as elementwise work, which XLA fuses with the exp below
         logk = (
-            xa[:, 0:1] * ya[None, :, 0]
-            + xa[:, 1:2] * ya[None, :, 1]
-            + xa[:, 2:3] * ya[None, :, 2]
-            + (ya[None, :, 3] - inv2s * jnp.sum(xb * xb, axis=1)[:, None])
+            xb[:, 0:1] * ya[0][None, :]
+            + xb[:, 1:2] * ya[1][None, :]
+            + xb[:, 2:3] * ya[2][None, :]
+            + (yc[None, :] + xcb[:, None])
         )
         # With an outlier term (c > 0) no shift is needed: a row whose kernels all underflow
         # gets P = 0 where the exact value is below float precision anyway. Without it (w = 0)
@@ -117,6 +117,7 @@ def estep_dense(
         logden = jnp.logaddexp(mx + jnp.log(ssum), log_c)
         wcol = jnp.where(mb, jnp.exp(mx - logden), 0.0)
         pt1 = ssum * wcol
+        # P1 and PX in one (4, block) x (block, M) product: the block of P is read once
         lhs = jnp.concatenate([wcol[:, None], xb * wcol[:, None]], axis=1)
         acc = lhs.T @ e  # (4, M)
         nll = nll - jnp.sum(jnp.where(mb, logden, 0.0))
@@ -124,9 +125,10 @@ def estep_dense(
 
     m = TY.shape[0]
     init = (jnp.zeros((m,), X.dtype), jnp.zeros((m, d), X.dtype), jnp.zeros((), X.dtype))
-    blocks = (Xp.reshape(nb, block_size, d), mp.reshape(nb, block_size))
+    blocks = (Xp.reshape(nb, block_size, d), mp.reshape(nb, block_size),
+              xc.reshape(nb, block_size))
     if nb == 1:  # one block: no loop (faster to compile)
-        (P1, PX, nll), pt1 = body(init, (blocks[0][0], blocks[1][0]))
+        (P1, PX, nll), pt1 = body(init, jax.tree.map(lambda b: b[0], blocks))
     else:
         (P1, PX, nll), pt1 = jax.lax.scan(body, init, blocks)
     n_valid = jnp.sum(x_mask).astype(X.dtype)
