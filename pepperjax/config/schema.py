@@ -160,6 +160,7 @@ class SuperellipsoidConf:
     noise_mm: float = 2.0
     loss_scale_mm: float = 1.5
     n_eff: float = 30.0
+    discrepancy_mm: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     grid: int = 50
     delta: float = 10.0
 
