@@ -14,5 +14,9 @@ taper: 0.346      # cross-section scale 1 - taper at the tip, 1 + taper at the s
 noise_mm: 2.0     # point noise of the fit, mm
 loss_scale_mm: 1.5  # Cauchy loss scale, mm (chosen on the development set, seed 1)
 n_eff: 30.0       # effective number of independent cluster points (the prior's weight)
+# posterior=laplace: sd (depth, side, axis of the fruit, mm) of the constant discrepancy term added
+# to the Laplace posterior of pose and shape; none needed on the training angle tests (seeds 1, 2:
+# 98 % coverage of the 90 % region without it; docs/fruit_models.md)
+discrepancy_mm: [0.0, 0.0, 0.0]
 grid: 50
 delta: 10.0       # cutting point distance above the fruit top, mm
