@@ -1,32 +1,36 @@
 # Stem posterior by the Laplace approximation (pepperjax.posterior.stem_posterior with
-# Laplace()), used by `pepperjax estimate posterior=laplace` (columns cp_cov_*, p_capture,
-# needs_touch_check).
+# Laplace()), used by `pepperjax estimate posterior=laplace` (columns cp_cov_*,
+# p_capture, needs_touch_check). method: the strategy, built from its _target_.
 # Fitted for the IDEAL rig profile (the twin without the real rig's systematic errors; for
-# rig=thesis use posterior=laplace_thesis). The discrepancy and the touch-check rule (per CPD
-# method) were fitted on training greenhouse scenes (seeds 101, 102; 75 targets each) and
-# checked on held-out ones (seeds 201, 202; 144 fitted fruits per CPD method;
-# docs/figures/posterior_coverage.md) by
-#   pepperjax simulate greenhouse out_dir=D/gh-101 seed=101 n_fruits=75   (also 102, 201, 202)
+# rig=thesis use posterior=laplace_thesis, fitted last session with t tails). The discrepancy and
+# the touch-check rule (per CPD method) were fitted on training greenhouse scenes (seeds 101, 102;
+# 55 and 60 targets, 108 fitted rows per CPD method) and checked on held-out ones (seeds 201,
+# 202; held-out counts in docs/figures/posterior_coverage.md; docs/figures/posterior_coverage.md) by
+#   pepperjax simulate greenhouse out_dir=D/gh-101 seed=101 n_fruits=55   (102: 60; 201, 202: see the doc)
 #   pepperjax calibration 'calibration.train.paths=[D/gh-101,D/gh-102]' \
-#     'calibration.test.paths=[D/gh-201,D/gh-202]'
-# (its terms.yaml, copied here; the same as the defaults calibration.train.seeds=[101,102],
-# test.seeds=[201,202], which simulate the scenes first); rerun that command to refit.
+#     'calibration.test.paths=[D/gh-201,D/gh-202]' calibration.n_emcee=0
+# (its terms.yaml, copied here; calibration.n_groups=3, calibration.tails=mixture as in
+# configs/calibration.yaml); rerun that command to refit. (The scenes are seeded per fruit index,
+# so the first k fruits of a larger run are the n_fruits=k dataset.)
 # A ScaleModel's log scale per axis (depth, side, axis of the fruit) is
 # log_std0 + weights . (x - x_mean) / x_scale + log k_g, x = the fit's evidence features,
-# g its Mondrian group (eta = weights . z between group_edges), dof_g its tails
-# (multivariate t). touch_rule: P(miss) = logistic on the same features (their squares and
-# products); a fruit is sent to a touch check when P(miss) > threshold (expected cost:
-# miss 10, check 1, on out-of-fold training predictions); threshold_by_method: the
-# P(capture) rule's thresholds (used only for a method without a touch_rule).
-method:               # the strategy (pepperjax.posterior.Laplace), built from its _target_
+# g its Mondrian group (eta = weights . z between group_edges). tails: mixture: the error is a
+# fit of the fruit, N(b, S), or (probability group_weight w_g) a gross miss, N(b, rho_g^2 S),
+# rho_g = group_ratio; S = k_g^2 diag(s^2) + the model covariance; k_g and rho_g make the
+# training 50 % and 90 % regions cover exactly (conformal), w_g is the maximum-likelihood weight.
+# touch_rule: P(miss) = logistic on the same features (their squares and products); a fruit is
+# sent to a touch check when P(miss) > threshold (expected cost: miss 10, check 1, on
+# out-of-fold training predictions); threshold_by_method: the P(capture) rule's thresholds (used
+# only for a method without a touch_rule).
+method:
   _target_: pepperjax.posterior.Laplace
   max_steps: 256
 rig: ideal
 capture_radius_mm: 15.0
 threshold: 0.9
 threshold_by_method:
-  affine: 0.933
-  rigid: 0.3613
+  affine: 0.937000001
+  rigid: 0.8170000009999999
 touch_rule:
   affine:
     kind: miss_model
@@ -36,32 +40,32 @@ touch_rule:
     - log_trace
     - log_length
     x_mean:
-    - 0.6741191015866473
-    - 0.760366560458009
-    - 1.2412415873609972
-    - -0.5084949931475522
+    - 0.6757925735057286
+    - 0.7734316798647186
+    - 1.24932755767315
+    - -0.5013705512417328
     x_scale:
-    - 0.22511798044765147
-    - 0.21425829873084862
-    - 0.4932763261188008
-    - 0.5294481533444484
-    intercept: -0.36026893334107213
+    - 0.23388176007590664
+    - 0.21507546911855488
+    - 0.5007013996516756
+    - 0.5564779815640987
+    intercept: -0.8667975065696879
     weights:
-    - -0.5912020224769187
-    - -0.43967492240031775
-    - 0.5924604176295669
-    - -0.12985850125026588
-    - 0.2741344701118743
-    - -0.20520106573244637
-    - 0.18540403148697987
-    - 0.10144134393334014
-    - -0.2999464847442524
-    - 0.41450525646769354
-    - -0.16003324624582937
-    - -0.23908656816414478
-    - -0.09075027855521285
-    - 0.3004339663385978
-    threshold: 0.20100365643262316
+    - -0.45058660333225975
+    - -0.3881047851234848
+    - 0.7056896851476642
+    - -0.2506379567508125
+    - 0.34241916564824226
+    - -0.09900470323777998
+    - 0.22901504929822245
+    - 0.10695465627397766
+    - -0.1547084995992481
+    - 0.42726609737658094
+    - -0.05002505310596852
+    - -0.11695411078769663
+    - 0.09610759404986177
+    - 0.2894513932046767
+    threshold: 0.13451327537381147
     radius_mm: 15.0
   rigid:
     kind: miss_model
@@ -71,32 +75,32 @@ touch_rule:
     - log_trace
     - log_length
     x_mean:
-    - 0.6971739512023872
-    - 0.7789938702785594
-    - 1.1832848658594266
-    - -0.4261395838998574
+    - 0.7040332720766032
+    - 0.7928175283583888
+    - 1.1838494802369062
+    - -0.4036454809368847
     x_scale:
-    - 0.20046164948545542
-    - 0.19212491438111484
-    - 0.4331826634944814
-    - 0.3568574434972678
-    intercept: -0.5454595085141737
+    - 0.2054170121249629
+    - 0.19121526956879367
+    - 0.43239531539099263
+    - 0.34678471542556627
+    intercept: -0.9878673621411698
     weights:
-    - -0.6064145313618756
-    - -0.5020670233284257
-    - 0.6600036135858894
-    - -0.30921820489117485
-    - 0.18509624438340816
-    - -0.02044399333290812
-    - 0.29687725955304983
-    - 0.04177265763372777
-    - -0.10839541563917802
-    - 0.31590064033907655
-    - -0.13012202859671093
-    - 0.1911764175672243
-    - 0.06620429239246226
-    - 0.08550601580552852
-    threshold: 0.16930714563464996
+    - -0.5373103767912927
+    - -0.3753794004697245
+    - 0.7713600530051926
+    - -0.38363874267218556
+    - 0.25027979118496646
+    - -0.025954913905052467
+    - 0.2471310474001061
+    - -0.11811386876611334
+    - 0.062010515362492385
+    - 0.1623978103927401
+    - -0.03706489984197597
+    - 0.11812603129856393
+    - 0.14696193468971017
+    - -0.04876497506842611
+    threshold: 0.1110468505777408
     radius_mm: 15.0
 seed: 0
 options:
@@ -116,42 +120,53 @@ discrepancy:
     - log_trace
     - log_length
     bias_mm:
-    - 1.1847498416900635
-    - 0.17366831004619598
-    - 6.656689167022705
+    - 1.062616229057312
+    - 0.15103691816329956
+    - 6.571542739868164
     log_std0:
-    - 1.2768149375915527
-    - 1.223697543144226
-    - 1.2249311208724976
+    - 1.295778751373291
+    - 1.1212472915649414
+    - 1.0681309700012207
     weights:
-    - -0.7468360066413879
-    - 0.13783572614192963
-    - 0.08310552686452866
-    - -0.05034716799855232
+    - -0.8007075190544128
+    - 0.16284267604351044
+    - 0.03863685578107834
+    - -0.11283333599567413
     x_mean:
-    - 0.6713949557551453
-    - 0.7624564470840312
-    - 1.1965848714026683
-    - -0.5026962444346347
+    - 0.6680270317711077
+    - 0.7718153731672912
+    - 1.231583957080772
+    - -0.5020826265749979
     x_scale:
-    - 0.22399517334108537
-    - 0.21158152541230993
-    - 0.5900618377558555
-    - 0.5219427886191987
-    k: 2.027784699015918
+    - 0.23351121281965648
+    - 0.21259256534039675
+    - 0.736628580960596
+    - 0.5480631332924721
+    k: 1.0
     max_log_std: 5.0106352940962555
-    dof: 2.5
+    dof: .inf
     group_edges:
-    - -0.4805801339216549
-    - 0.1722396566497012
+    - -0.5297768307248606
+    - 0.23628616195896648
     group_k:
-    - 1.1429831800553982
-    - 4.051623845263148
-    - 2.107610675833385
+    - 1.3143124043516554
+    - 0.9174329857664696
+    - 0.9704767009373554
     group_dof:
-    - 3.1299281420368223
-    - 2.5
-    - 3.1299281420368223
+    - .inf
+    - .inf
+    - .inf
+    tails: mixture
+    gross_weight: 0.0
+    gross_ratio: 1.0
+    group_weight:
+    - 0.1
+    - 0.14
+    - 0.36
+    group_ratio:
+    - 4.11256589048409
+    - 17.97024831947233
+    - 4.2935938211244995
   rigid:
     kind: scale_model
     features:
@@ -160,39 +175,50 @@ discrepancy:
     - log_trace
     - log_length
     bias_mm:
-    - 1.405279517173767
-    - 0.10144048929214478
-    - 6.672514915466309
+    - 1.217879056930542
+    - 0.10710272938013077
+    - 6.559771537780762
     log_std0:
-    - 1.2402780055999756
-    - 1.413650393486023
-    - 1.4324722290039062
+    - 1.2868764400482178
+    - 1.31368887424469
+    - 1.2528209686279297
     weights:
-    - -0.8882186412811279
-    - -0.23655633628368378
-    - 0.09063582867383957
-    - 0.33422473073005676
+    - -0.9122818112373352
+    - -0.16354067623615265
+    - 0.060094740241765976
+    - 0.2251766175031662
     x_mean:
-    - 0.6857455340867664
-    - 0.7758404185301958
-    - 1.1501952175187407
-    - -0.4361024421434399
+    - 0.6847463577321398
+    - 0.7850973596805955
+    - 1.1269323894411247
+    - -0.42338588816801104
     x_scale:
-    - 0.2070486238462442
-    - 0.19093785610950786
-    - 0.5915818016341893
-    - 0.35857448304021605
-    k: 2.123155697432686
+    - 0.21399879570173502
+    - 0.19316390146250262
+    - 0.6309533842760984
+    - 0.35567022420764827
+    k: 1.0
     max_log_std: 5.0106352940962555
-    dof: 2.5
+    dof: .inf
     group_edges:
-    - -0.5535716269899128
-    - 0.37694008272277557
+    - -0.572799985389371
+    - 0.37728821832156817
     group_k:
-    - 1.288320394405873
-    - 3.929038947908193
-    - 2.123155697432686
+    - 1.3765222345376866
+    - 0.8207226302052313
+    - 2.005002837444268
     group_dof:
-    - 3.9185800697256314
-    - 3.9185800697256314
-    - 2.5
+    - .inf
+    - .inf
+    - .inf
+    tails: mixture
+    gross_weight: 0.0
+    gross_ratio: 1.0
+    group_weight:
+    - 0.1
+    - 0.2
+    - 0.12
+    group_ratio:
+    - 3.402917266089259
+    - 11.877836618237579
+    - 5.8950429463668605
