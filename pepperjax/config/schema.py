@@ -161,6 +161,7 @@ class SuperellipsoidConf:
     loss_scale_mm: float = 1.5
     n_eff: float = 30.0
     discrepancy_mm: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    posterior_scale: float = 1.0
     grid: int = 50
     delta: float = 10.0
 
