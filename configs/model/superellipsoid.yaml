@@ -15,8 +15,11 @@ noise_mm: 2.0     # point noise of the fit, mm
 loss_scale_mm: 1.5  # Cauchy loss scale, mm (chosen on the development set, seed 1)
 n_eff: 30.0       # effective number of independent cluster points (the prior's weight)
 # posterior=laplace: sd (depth, side, axis of the fruit, mm) of the constant discrepancy term added
-# to the Laplace posterior of pose and shape; none needed on the training angle tests (seeds 1, 2:
-# 98 % coverage of the 90 % region without it; docs/fruit_models.md)
+# to the Laplace posterior of pose and shape, and a factor on that posterior's sds. Fitted on the
+# training angle tests (seeds 1 and 2, every 2nd pose, 123 fits): without a discrepancy the 90 %
+# region already covers 98.4 %, so none is needed; the factor 0.72 brings coverage to 90 %
+# (docs/fruit_models.md).
 discrepancy_mm: [0.0, 0.0, 0.0]
+posterior_scale: 0.72
 grid: 50
 delta: 10.0       # cutting point distance above the fruit top, mm

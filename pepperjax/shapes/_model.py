@@ -62,6 +62,9 @@ class JointSuperellipsoid(eqx.Module):
     discrepancy_mm : (3,)
         Standard deviation (depth, side, axis of the fruit, mm) of the constant discrepancy term
         :meth:`stem_posterior` adds to the Laplace posterior (docs/fruit_models.md).
+    posterior_scale : float
+        Factor on the Laplace posterior's standard deviations in :meth:`stem_posterior` (the
+        fit's ``n_eff`` is an accuracy setting, not a calibrated one; fitted on training sets).
     """
 
     prior: ShapePrior
@@ -69,6 +72,7 @@ class JointSuperellipsoid(eqx.Module):
     loss_scale_mm: float = eqx.field(static=True, default=1.5)
     n_eff: float = eqx.field(static=True, default=30.0)
     discrepancy_mm: tuple[float, float, float] = eqx.field(static=True, default=(0.0, 0.0, 0.0))
+    posterior_scale: float = eqx.field(static=True, default=1.0)
 
     @property
     def mean(self) -> Superellipsoid:
@@ -164,7 +168,7 @@ class JointSuperellipsoid(eqx.Module):
             features=None, capture_radius=settings.capture_radius_mm, platform=platform,
             theta_mean=lap.theta, theta_cov=lap.theta_cov, param_names=PARAM_NAMES,
             diagnostics=Diagnostics(status=status, seconds=time.perf_counter() - t0),
-            cp_mean=lap.cp, cp_cov=lap.cp_cov, seed=settings.seed,
+            cp_mean=lap.cp, cp_cov=self.posterior_scale**2 * lap.cp_cov, seed=settings.seed,
         )  # fmt: skip
 
 
@@ -181,6 +185,7 @@ def superellipsoid_model(
     loss_scale_mm: float = 1.5,
     n_eff: float = 30.0,
     discrepancy_mm: Sequence[float] = (0.0, 0.0, 0.0),
+    posterior_scale: float = 1.0,
 ) -> JointSuperellipsoid:
     """A :class:`JointSuperellipsoid` from flat settings (the ``model=superellipsoid`` config).
 
@@ -202,8 +207,10 @@ def superellipsoid_model(
     disc = tuple(float(v) for v in discrepancy_mm)
     if len(disc) != 3 or not all(np.isfinite(v) and v >= 0 for v in disc):
         raise InputError("discrepancy_mm", discrepancy_mm, "expected 3 finite values >= 0 (mm)")
+    if not (np.isfinite(posterior_scale) and posterior_scale > 0):
+        raise InputError("posterior_scale", posterior_scale, "must be a positive finite number")
     return JointSuperellipsoid(ShapePrior(mean, jnp.asarray(sd)), float(noise_mm),
-                               float(loss_scale_mm), float(n_eff), disc)
+                               float(loss_scale_mm), float(n_eff), disc, float(posterior_scale))
 
 
 def fruit_surface_samples(fruit: Any, spacing_mm: float = 1.5, n_max: int = 3000,
