@@ -17,9 +17,9 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
+from pepperjax.config import config_dir
 from pepperjax.config import usage as ux
 
 from . import (
@@ -87,19 +87,6 @@ COMMANDS: dict[str, Command] = {
     "monorail": Command(monorail.run, "monorail", "chapter 5 harvester: tables, errata, sweeps"),
     "prototype1": Command(prototype1.run, "prototype1", "Prototype I: Table 3-1, DBSCAN timing"),
 }
-
-
-def config_dir() -> Path:
-    """The Hydra config tree: ``$PEPPERJAX_CONFIG_DIR``, else the ``configs`` shipped in this
-    package (an installed wheel), else the source tree's top-level ``configs/``."""
-    env = os.environ.get("PEPPERJAX_CONFIG_DIR")
-    if env:
-        return Path(env).resolve()
-    here = Path(__file__).resolve().parent
-    shipped = here / "configs"
-    if shipped.is_dir():
-        return shipped
-    return (here.parent / "configs").resolve()
 
 
 def _usage_lines() -> str:

@@ -35,16 +35,11 @@ def _surface(model, transform, n=40):
 def _dataset(seed: int, n_fruits: int, name: str = "angle_test"):
     """The dataset ``pepperjax estimate dataset=<name> rig=ideal dataset.seed=<seed>
     dataset.n_fruits=<n_fruits>`` opens (the same cache key; PEPPERJAX_CACHE as the app)."""
-    from hydra import compose, initialize_config_dir
-
-    from pepperjax.config import to_plain
+    from pepperjax.config import compose, to_plain
     from pepperjax.config._run import open_measurements
-    from pepperjax_apps.cli import config_dir
 
-    with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
-        over = [f"dataset={name}", "rig=ideal", f"dataset.seed={seed}",
-                f"dataset.n_fruits={n_fruits}"]
-        cfg = compose("estimate", overrides=over)
+    over = [f"dataset={name}", "rig=ideal", f"dataset.seed={seed}", f"dataset.n_fruits={n_fruits}"]
+    cfg = compose("estimate", over)
     plain = to_plain(cfg)
     return open_measurements(plain["dataset"], rig=plain.get("rig"))[0]
 
