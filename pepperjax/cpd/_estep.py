@@ -42,20 +42,17 @@ class EStats(NamedTuple):
 
 
 def auto_block_size(n: int, m: int) -> int:
-    """Target points per E-step block: 128 for up to 4096 model points, else 512; never more
-    than the (rounded-up) number N.
+    """Target points per E-step block: 128, never more than the (rounded-up) number N.
 
-    Measured on this 2-core machine (rigid, 30 iterations, w = 0, one process, interleaved
-    against the previous rule of 256 / 512). 50 x 50 (2304 model points): 128 was best or within
-    2 % at every load (load ~3: 0.117 s wall vs 0.135 s for 256; load 16, CPU s: 32 / 64 / 128 /
-    256 = 0.244 / 0.211 / 0.182 / 0.185). 100 x 100 (8704): the best block depends on the load —
-    under heavy load (~16) small slices that stay in cache win (CPU s, 32 / 128 / 256 / 512 =
-    2.68 / 3.23 / 3.86 / 4.72), on a quiet machine XLA spreads a large block over both cores
-    and 512 won (1.53 s wall vs 1.86 s for 32 and 1.96 s for 128), so 512 stays. ``block_size``
-    overrides the rule (larger on a GPU).
+    Measured on this 2-core machine with the structure-of-arrays E-step (30 E-steps alone,
+    w = 0, interleaved rounds, CPU s, machine load 9-16): 50 x 50 (2304 model points), block
+    64 / 128 / 256 / 512 = 0.28 / 0.27 / 0.23 / 0.26 (within the noise of each other); 100 x 100
+    (8960), 128 / 512 = 3.4 / 4.8 and 3.9 / 5.5 in two runs (a (128, M) slice of 4.6 MB stays
+    nearer the cache than 18 MB). The earlier (M, 4) layout had favoured 512 at 100 x 100 on a
+    quiet machine. ``block_size`` overrides the rule (larger on a GPU).
     """
-    block = 128 if m <= 4096 else 512
-    return int(min(block, max(8, 1 << (max(n, 1) - 1).bit_length())))
+    del m  # the rule no longer depends on the model size
+    return int(min(128, max(8, 1 << (max(n, 1) - 1).bit_length())))
 
 
 def estep_dense(
