@@ -4,7 +4,7 @@ defaults:
   - base_prototype1      # the typed schema (pepperjax.config.schema.Prototype1Conf)
   - _self_
 
-task: study             # study: Table 3-1, greenhouse, timing | fit: the thesis rig's fit (rig_fit.md)
+task: study             # study: Table 3-1, greenhouse, timing | fit: the rig fit (rig_fit.md) | cpd: ICP vs CPD variants
 
 lab:
   seed: 1                # the datasets' seed (the pipeline was developed on seed 0)

@@ -35,6 +35,7 @@ axis; Table 3-1 prints ``90 deg`` minus these (:func:`table_angles`).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -313,14 +314,48 @@ def icp(
     return ICPResult(T, float(np.sqrt(np.mean(dist**2))), n_iter, converged)
 
 
-def fit_cpd(model: np.ndarray, target: np.ndarray, **kw: Any) -> ICPResult:
+@functools.cache
+def _unit_scale_rigid():
+    """A CPD M-step: rigid with the scale held at 1 (``x ~ R y + t``; CPD's Fig. 2 with
+    ``s = 1``: ``sigma2 = (xPx - 2 tr(S C) + tr(YPY)) / (Np D)``)."""
+    import jax.numpy as jnp
+
+    from .cpd import MStep
+    from .cpd._methods import MStepParams
+
+    class RigidUnitScale(MStep):
+        name = "rigid-unit-scale"
+        min_points = 3
+        min_rank = 2
+
+        def __call__(self, mo):
+            U, S, Vt = jnp.linalg.svd(mo.A)
+            d = jnp.sign(jnp.linalg.det(U @ Vt))
+            d = jnp.where(d == 0, 1.0, d)
+            C = jnp.stack([jnp.ones_like(d), jnp.ones_like(d), d])
+            R = (U * C[None, :]) @ Vt
+            t = mo.mu_x - R @ mo.mu_y
+            sigma2 = (mo.xPx - 2 * jnp.sum(S * C) + jnp.trace(mo.YPY)) / (3.0 * mo.Np)
+            return MStepParams(R=R, s=jnp.ones((), R.dtype), t=t, B=R), sigma2
+
+    return RigidUnitScale()
+
+
+def fit_cpd(model: np.ndarray, target: np.ndarray, *, scale: bool = True, **kw: Any) -> ICPResult:
     """CPD rigid (with scale, as Prototype II's §3.3.2) on the same cluster
-    (:func:`pepperjax.cpd.register`); the RMS is to the closest model sample."""
+    (:func:`pepperjax.cpd.register`); the RMS is to the closest model sample.
+
+    ``scale=False``: the scale held at 1 (an M-step without it, EM in mm: ``normalize=False``,
+    since CPD's own normalization scales each set by its own radius)."""
     from scipy.spatial import cKDTree
 
     from . import cpd
 
-    res = cpd.register(np.asarray(target, np.float32), np.asarray(model, np.float32), "rigid", **kw)
+    method: Any = "rigid"
+    if not scale:
+        method = _unit_scale_rigid()
+        kw.setdefault("normalize", False)
+    res = cpd.register(np.asarray(target, np.float32), np.asarray(model, np.float32), method, **kw)
     T = res.transform
     A = np.asarray(T.A, np.float64)
     t = np.asarray(T.t, np.float64)

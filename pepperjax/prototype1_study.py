@@ -41,6 +41,8 @@ __all__ = [
     "FIT_SPLITS",
     "RigFit",
     "StudySettings",
+    "cpd_study",
+    "cpd_variants",
     "estimation_bank",
     "fit_rig",
     "fit_study",
@@ -66,7 +68,8 @@ class StudySettings:
     dataset; ``dataset_path``: an existing ``prototype1`` dataset instead of the cached ones;
     ``cache_dir``: where the cached datasets live. ``task``: ``study`` (:func:`run`) or ``fit``
     (:func:`fit_study`: the thesis rig's fit, with ``fit_seed``, ``fit_repeats`` tables per
-    level of ``fit_slice_sd_mm``, and the held-out ``fit_splits``, the first the one used).
+    level of ``fit_slice_sd_mm``, and the held-out ``fit_splits``, the first the one used) or
+    ``cpd`` (:func:`cpd_study`: ICP and CPD rigid variants on the same lab clusters).
     """
 
     seed: int = 1
@@ -92,8 +95,8 @@ class StudySettings:
     def __post_init__(self):
         from .sim import prototype1 as s1
 
-        if self.task not in ("study", "fit"):
-            raise InputError("task", self.task, "expected study or fit")
+        if self.task not in ("study", "fit", "cpd"):
+            raise InputError("task", self.task, "expected study, fit or cpd")
         for sp in self.fit_splits:
             if sp not in FIT_SPLITS:
                 raise InputError("fit_splits", sp, f"expected one of {FIT_SPLITS}")
@@ -476,6 +479,8 @@ def run(s: StudySettings, out_dir: str | Path, *, log: Callable[[str], Any] = pr
 
     if s.task == "fit":
         return fit_study(s, out_dir, log=log)
+    if s.task == "cpd":
+        return cpd_study(s, out_dir, log=log)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if s.dataset_path:
@@ -919,3 +924,93 @@ def fit_study(s: StudySettings, out_dir: str | Path, *, log: Callable[[str], Any
     (out / "rig_fit.json").write_text(json.dumps(summary, indent=2, default=float))
     log(text)
     return summary
+
+
+# ----------------------------------------------------------------------------------------------
+# why CPD rigid does worse than ICP here (task=cpd)
+
+
+def _front_half_discs(A: np.ndarray, length: float) -> np.ndarray:
+    """Drop the end-disc samples of the half the scanner never sees (``x > 0`` in F, the side
+    of the model :func:`pepperjax.prototype1.model_samples` leaves out of the side too)."""
+    disc = np.isclose(A[:, 2], 0.0) | np.isclose(A[:, 2], length)
+    return A[~(disc & (A[:, 0] > 1e-9))]
+
+
+def cpd_variants(s: StudySettings) -> pd.DataFrame:
+    """The lab cluster of every scan of ``repeats`` Table 3-1 grids per rig of ``rigs`` (seed
+    ``seed``, in memory, oracle segment) fitted by ICP and by CPD rigid variants: with / without
+    the scale, with the end discs whole, their front half, or none. One row per (scan, variant):
+    Table 3-1 errors against the *true* angles (the pipeline's own error), the scale, and the
+    cutting point's error (eq. 3-12, mm)."""
+    from . import stem
+    from .sim import prototype1 as s1
+
+    cfg = p1.Prototype1Config()
+    L = cfg.model_length_mm
+    whole = p1.model_samples(cfg)
+    models = {
+        "whole discs": whole,
+        "front half of the discs": _front_half_discs(whole, L),
+        "no discs": p1.model_samples(p1.Prototype1Config(caps=False)),
+    }
+    variants = [("ICP", "whole discs", None)] + [
+        (f"CPD rigid, {'scale' if sc else 'scale 1'}", m, sc)
+        for sc in (True, False)
+        for m in models
+    ]
+    rows = []
+    for rig in s.rigs:
+        it = s1.lab_test(seed=s.seed, repeats=s.repeats, rig=s1.RIGS[rig], angles_deg=s.angles_deg)
+        for k, m in it:
+            pts = m.points
+            lab = p1.dbscan_labels(pts, cfg.eps_mm, cfg.min_pts)
+            c, _ = p1.cluster_in_segment(pts, lab, m.segment, m.camera_M, fc=cfg.fc)
+            X = pts[lab == c]
+            cut_true = m.top_mm + cfg.delta_mm * m.axis
+            for reg, model_name, sc in variants:
+                A = models[model_name]
+                fit = p1.icp(A, X) if sc is None else p1.fit_cpd(A, X, scale=sc)
+                T = fit.transform
+                M = np.asarray(T.A, float)
+                r, p = p1.table_angles(*p1.axis_roll_pitch(M[:, 2]))
+                cut = np.asarray(stem.cutting_point(T, cfg.model, cfg.delta_mm), float)
+                rows.append({
+                    "rig": rig, "repeat": k, "set_roll_deg": m.set_roll_deg,
+                    "set_pitch_deg": m.set_pitch_deg, "registration": reg, "model": model_name,
+                    "err_roll_deg": m.true_roll_deg - r, "err_pitch_deg": m.true_pitch_deg - p,
+                    "scale": float(np.cbrt(abs(np.linalg.det(M)))),
+                    "cut_err_mm": float(np.linalg.norm(cut - cut_true)),
+                })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def cpd_study(s: StudySettings, out_dir: str | Path, *, log: Callable[[str], Any] = print) -> dict:
+    """``task=cpd``: :func:`cpd_variants`, written as ``cpd_variants.csv`` / ``.md``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    df = cpd_variants(s)
+    df.to_csv(out / "cpd_variants.csv", index=False, float_format="%.4f")
+    n = df.groupby(["rig", "registration", "model"], sort=False)
+    md = [f"## ICP and CPD rigid variants on the same clusters (seed {s.seed}, {s.repeats} "
+          "table(s) per rig; errors against the true angles, deg)", "",
+          "| rig | registration | model | scans | mean err roll | mean err pitch | MAE roll | "
+          "MAE pitch | max abs err | mean scale | cutting point err median [mm] |",
+          "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    summary = []
+    for (rig, reg, model), g in n:
+        e = g[["err_roll_deg", "err_pitch_deg"]].to_numpy()
+        rec = {"rig": rig, "registration": reg, "model": model, "n": len(g),
+               "mean_roll": e[:, 0].mean(), "mean_pitch": e[:, 1].mean(),
+               "mae_roll": np.abs(e[:, 0]).mean(), "mae_pitch": np.abs(e[:, 1]).mean(),
+               "max_abs": np.abs(e).max(), "scale": g.scale.mean(),
+               "cut_median_mm": g.cut_err_mm.median()}  # fmt: skip
+        summary.append(rec)
+        cells = [rig, reg, model, str(len(g))]
+        cells += [f"{rec[k]:.2f}" for k in ("mean_roll", "mean_pitch", "mae_roll", "mae_pitch")]
+        cells += [f"{rec['max_abs']:.2f}", f"{rec['scale']:.3f}", f"{rec['cut_median_mm']:.1f}"]
+        md.append("| " + " | ".join(cells) + " |")
+    text = "\n".join(md) + "\n"
+    (out / "cpd_variants.md").write_text(text)
+    log(text)
+    return {"cpd_variants": summary}

@@ -59,6 +59,21 @@ def test_icp_without_correspondences_reaches_the_noise_level():
     assert _angle_deg(cpd.transform.R, R) < 1.0
 
 
+def test_cpd_with_the_scale_held_at_one():
+    rng = np.random.default_rng(2)
+    squash = np.array([1.0, 0.6, 1.0])
+    A = p1.model_samples(CFG) * squash
+    R = np.asarray(geometry.matrix_from_euler(0.3, -0.2, 0.1), float)
+    t = np.array([350.0, -20.0, 90.0])
+    fine = p1.model_samples(p1.Prototype1Config(n_angle=157, n_height=211)) * squash
+    sub = fine[rng.choice(len(fine), 1500, replace=False)]
+    B = sub @ R.T + t + rng.normal(scale=0.5, size=sub.shape)
+    fit = p1.fit_cpd(A, B, scale=False)
+    M = np.asarray(fit.transform.A, float)
+    np.testing.assert_allclose(M.T @ M, np.eye(3), atol=1e-5)  # a rotation: scale exactly 1
+    assert _angle_deg(M, R) < 1.0
+
+
 def test_icp_on_the_cylinder_recovers_the_axis():
     # a cylinder's spin about its axis is free; its axis (roll and pitch) is not
     rng = np.random.default_rng(6)

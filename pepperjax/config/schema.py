@@ -419,7 +419,7 @@ class P1FitConf:
 class Prototype1Conf:
     """Primary config of ``prototype1``."""
 
-    task: str = "study"  # study | fit (pepperjax.prototype1_study.fit_study)
+    task: str = "study"  # study | fit | cpd (pepperjax.prototype1_study.fit_study, cpd_study)
     lab: LabConf = field(default_factory=LabConf)
     timing: TimingConf = field(default_factory=TimingConf)
     fit: P1FitConf = field(default_factory=P1FitConf)
