@@ -148,10 +148,12 @@ class JointSuperellipsoid(eqx.Module):
         pipeline estimate made with this model: :meth:`laplace` from the estimate's CPD start,
         the stem distance's prior of ``settings.prior``, and this model's own constant
         discrepancy :attr:`discrepancy_mm` (depth, side, axis; the cone's fitted terms in
-        ``settings`` do not apply to this model) added in the fruit's local frame."""
+        ``settings`` do not apply to this model) added in the fruit's local frame. The cone's
+        evidence features are not computed (NaN): a shipped touch rule sees the mean fit."""
         import time
 
         from ..posterior._discrepancy import Tails
+        from ..posterior._evidence import FEATURES
         from ..posterior._model import local_frame
         from ..posterior._result import Diagnostics, PosteriorStatus, build_posterior
 
@@ -165,7 +167,8 @@ class JointSuperellipsoid(eqx.Module):
             "laplace", point_estimate=pe, axis_mean=lap.axis,
             local=np.asarray(local_frame(jnp.asarray(lap.axis))),
             discrepancy=(np.zeros(3), np.asarray(self.discrepancy_mm, float)), tails=Tails(),
-            features=None, capture_radius=settings.capture_radius_mm, platform=platform,
+            features=np.full(len(FEATURES), np.nan),
+            capture_radius=settings.capture_radius_mm, platform=platform,
             theta_mean=lap.theta, theta_cov=lap.theta_cov, param_names=PARAM_NAMES,
             diagnostics=Diagnostics(status=status, seconds=time.perf_counter() - t0),
             cp_mean=lap.cp, cp_cov=self.posterior_scale**2 * lap.cp_cov, seed=settings.seed,
