@@ -289,7 +289,8 @@ def lab_report(
         ]
         verdict.append(
             f"- {name}: expected per-angle MAE (mean over {T} tables, standard error "
-            f"{np.nanmax(se):.2f} deg at most) within {tol:g} deg of the thesis's in "
+            + (f"{se.max():.2f} deg at most" if T > 1 else "none with one table")
+            + f") within {tol:g} deg of the thesis's in "
             f"{int(exp_within.sum())} of {exp_within.size} cells"
             + (f" (misses: {', '.join(missed)})" if missed else "")
             + f"; single tables: {n_pass} of {T} tables within {tol:g} deg of the thesis at every "
@@ -320,6 +321,9 @@ def lab_report(
         for name, rows in by_source.items():
             h = rows[rows[f"set_{held_out}_deg"] == 75.0]
             rec = {}
+            if not len(h):  # a grid without the held-out set angle
+                out.append(f"| {name} | - | - | no rows with set {held_out} 75 | - |")
+                continue
             for a in ("roll", "pitch"):
                 per = h[f"err_{a}_deg"].abs().groupby(h["repeat"]).mean().to_numpy()
                 th = float(hrows[f"err_{a}_deg"].abs().mean())
