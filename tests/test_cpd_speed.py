@@ -87,3 +87,35 @@ def test_coarse_to_fine_bad_options():
         register_coarse_to_fine(X, Y, stride=0)
     with pytest.raises(InputError, match="coarse_iter"):
         register_coarse_to_fine(X, Y, coarse_iter=-1)
+
+
+@pytest.mark.parametrize("w_log_c", [None, np.log(1e-2)])
+@pytest.mark.parametrize("block", [128, 1024])
+def test_estep_layout_against_float64_oracle(w_log_c, block):
+    """The structure-of-arrays E-step (eq. 6-7 of Myronenko & Song) against the exact E-step in
+    float64 NumPy: ragged N (not a multiple of the block), masked points on both sides, w = 0
+    (the max shift) and w > 0, one block and many."""
+    import jax.numpy as jnp
+
+    from pepperjax.cpd._estep import auto_block_size, estep_dense
+
+    rng = np.random.default_rng(3)
+    n, m = 333, 290
+    X = rng.normal(size=(n, 3)).astype(np.float32)
+    Y = (X[:m] + rng.normal(scale=0.1, size=(m, 3))).astype(np.float32)
+    xm = rng.random(n) > 0.1
+    ym = rng.random(m) > 0.1
+    X[~xm] = 1e3  # masked points never count, whatever their coordinates
+    sigma2 = np.float32(0.05)
+    log_c = -np.inf if w_log_c is None else w_log_c
+    got = estep_dense(jnp.asarray(X), jnp.asarray(xm), jnp.asarray(Y), jnp.asarray(ym),
+                      jnp.float32(sigma2), jnp.float32(log_c), block_size=block)
+    x64, y64 = X.astype(np.float64), Y.astype(np.float64)
+    kern = np.exp(-((x64[:, None] - y64[None]) ** 2).sum(-1) / (2 * float(sigma2))) * ym
+    den = np.where(xm, kern.sum(1) + np.exp(log_c), 1.0)  # masked rows: no 0 / 0
+    P = np.where(xm[:, None], kern / den[:, None], 0.0)
+    ref = (P.sum(0), P.sum(1), P.T @ x64,
+           -np.log(den[xm]).sum() + 1.5 * xm.sum() * np.log(float(sigma2)))
+    for a, r in zip(got, ref, strict=True):
+        np.testing.assert_allclose(np.asarray(a), r, rtol=1e-4, atol=1e-5)
+    assert auto_block_size(n, m) == 128 and auto_block_size(20, 10**5) == 32
