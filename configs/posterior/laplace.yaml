@@ -5,8 +5,8 @@
 # rig=thesis use posterior=laplace_thesis, fitted last session with t tails). The discrepancy and
 # the touch-check rule (per CPD method) were fitted on training greenhouse scenes (seeds 101, 102;
 # 55 and 60 targets, 108 fitted rows per CPD method) and checked on held-out ones (seeds 201,
-# 202; held-out counts in docs/figures/posterior_coverage.md; docs/figures/posterior_coverage.md) by
-#   pepperjax simulate greenhouse out_dir=D/gh-101 seed=101 n_fruits=55   (102: 60; 201, 202: see the doc)
+# 202; 50 and 38 targets, 88 fitted fruits per CPD method; docs/figures/posterior_coverage.md) by
+#   pepperjax simulate greenhouse out_dir=D/gh-101 seed=101 n_fruits=55   (102: 60, 201: 50, 202: 38)
 #   pepperjax calibration 'calibration.train.paths=[D/gh-101,D/gh-102]' \
 #     'calibration.test.paths=[D/gh-201,D/gh-202]' calibration.n_emcee=0
 # (its terms.yaml, copied here; calibration.n_groups=3, calibration.tails=mixture as in
