@@ -16,24 +16,15 @@ import sys
 import numpy as np
 
 from pepperjax import pipeline
+from pepperjax.config import configured_dataset
 from pepperjax.models import TruncatedCone
 from pepperjax.shapes import superellipsoid_model
 
 
-def _dataset(seed: int, n_fruits: int, name: str = "angle_test"):
-    """The dataset ``pepperjax estimate dataset=<name> rig=ideal dataset.seed=<seed>
-    dataset.n_fruits=<n_fruits>`` opens (the same cache key; PEPPERJAX_CACHE as the app)."""
-    from pepperjax.config import compose, to_plain
-    from pepperjax.config._run import open_measurements
-
-    over = [f"dataset={name}", "rig=ideal", f"dataset.seed={seed}", f"dataset.n_fruits={n_fruits}"]
-    cfg = compose("estimate", over)
-    plain = to_plain(cfg)
-    return open_measurements(plain["dataset"], rig=plain.get("rig"))[0]
-
-
 def main(seed: int = 5, n_fruits: int = 3, n_meas: int = 30) -> None:
-    ds = _dataset(seed, n_fruits)
+    # what `pepperjax estimate dataset=angle_test rig=ideal dataset.seed=S dataset.n_fruits=N` reads
+    ds = configured_dataset(["dataset=angle_test", "rig=ideal", f"dataset.seed={seed}",
+                             f"dataset.n_fruits={n_fruits}"])  # fmt: skip
     ids = list(ds.ids)[:: max(1, len(ds.ids) // n_meas)][:n_meas]
     cases = {
         "cone rigid": (TruncatedCone(), "rigid"),

@@ -36,17 +36,22 @@ def test_svd_fit_with_correspondences_is_exact():
     assert fit.rms_mm < 1e-3 and _angle_deg(fit.transform.R, R) < 1e-3
 
 
-def test_icp_without_correspondences_reaches_the_noise_level():
+def _elliptic_scene():
+    """Model samples ``A`` of an elliptic half-cylinder with ends (no continuous symmetry, so all
+    of R is observable) and a target ``B``: a random subset of a finer sampling of the surface at
+    pose ``(R, t)`` with 0.5 mm noise."""
     rng = np.random.default_rng(2)
-    # an elliptic half-cylinder with ends: no continuous symmetry, so all of R is observable
     squash = np.array([1.0, 0.6, 1.0])
     A = p1.model_samples(CFG) * squash
     R = np.asarray(geometry.matrix_from_euler(0.3, -0.2, 0.1), float)
     t = np.array([350.0, -20.0, 90.0])
-    # the target: a random subset of a finer sampling of the surface, with 0.5 mm noise
     fine = p1.model_samples(p1.Prototype1Config(n_angle=157, n_height=211)) * squash
     sub = fine[rng.choice(len(fine), 1500, replace=False)]
-    B = sub @ R.T + t + rng.normal(scale=0.5, size=sub.shape)
+    return A, sub @ R.T + t + rng.normal(scale=0.5, size=sub.shape), R, t
+
+
+def test_icp_without_correspondences_reaches_the_noise_level():
+    A, B, R, t = _elliptic_scene()
     dR = Rotation.from_rotvec([0.08, -0.05, 0.04]).as_matrix()
     start = geometry.Transform.similarity(dR @ R, 1.0, t + np.array([8.0, -6.0, 5.0]))
     fit = p1.icp(A, B, start)
@@ -60,14 +65,7 @@ def test_icp_without_correspondences_reaches_the_noise_level():
 
 
 def test_cpd_with_the_scale_held_at_one():
-    rng = np.random.default_rng(2)
-    squash = np.array([1.0, 0.6, 1.0])
-    A = p1.model_samples(CFG) * squash
-    R = np.asarray(geometry.matrix_from_euler(0.3, -0.2, 0.1), float)
-    t = np.array([350.0, -20.0, 90.0])
-    fine = p1.model_samples(p1.Prototype1Config(n_angle=157, n_height=211)) * squash
-    sub = fine[rng.choice(len(fine), 1500, replace=False)]
-    B = sub @ R.T + t + rng.normal(scale=0.5, size=sub.shape)
+    A, B, R, _ = _elliptic_scene()
     fit = p1.fit_cpd(A, B, scale=False)
     M = np.asarray(fit.transform.A, float)
     np.testing.assert_allclose(M.T @ M, np.eye(3), atol=1e-5)  # a rotation: scale exactly 1

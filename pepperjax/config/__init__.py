@@ -10,8 +10,9 @@
 * :func:`simulate_settings`, :func:`acquire_settings`, :func:`piezo_spec`: the data sources'
   checked arguments.
 * :mod:`pepperjax.config.usage`: one-line errors and ``--help`` for the command line.
-* :func:`config_dir`, :func:`compose`: the shipped config tree, and a config composed from it as
-  an app would (for scripts, benchmarks, notebooks).
+* :func:`config_dir`, :func:`compose`, :func:`configured_dataset`: the shipped config tree, a
+  config composed from it as an app would, and that config's dataset (for scripts, benchmarks,
+  notebooks).
 
 This is the one part of pepperjax that knows Hydra (imported when a function needs it); the rest
 of the library takes parameter objects.
@@ -30,13 +31,14 @@ from ._convert import (
 )
 from ._run import open_measurements, run_estimates
 from ._scenarios import acquire_settings, piezo_spec, simulate_settings
-from ._tree import compose, config_dir
+from ._tree import compose, config_dir, configured_dataset
 from .schema import register
 
 __all__ = [
     "acquire_settings",
     "compose",
     "config_dir",
+    "configured_dataset",
     "cpd_strategies",
     "dataset_path",
     "fruit_model",

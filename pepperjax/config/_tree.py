@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["compose", "config_dir"]
+__all__ = ["compose", "config_dir", "configured_dataset"]
 
 
 def config_dir() -> Path:
@@ -42,3 +42,13 @@ def compose(config_name: str, overrides: Sequence[str] = ()) -> Any:
     register()
     with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
         return _compose(config_name, overrides=list(overrides))
+
+
+def configured_dataset(overrides: Sequence[str] = (), config_name: str = "estimate") -> Any:
+    """The dataset ``pepperjax <config_name> <overrides...>`` would read, opened (a built-in set
+    is generated once and cached under the same key as the app's)."""
+    from ._convert import to_plain
+    from ._run import open_measurements
+
+    plain = to_plain(compose(config_name, overrides))
+    return open_measurements(plain["dataset"], rig=plain.get("rig"))[0]
