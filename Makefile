@@ -19,7 +19,7 @@ demo: $(STAMP)
 
 test: $(STAMP) firmware-test
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -n 2 --dist loadfile -q
+	$(BIN)/python -m pytest -n 2 --dist loadfile -q --durations=25
 
 # the edit loop: everything but the tests marked slow (end-to-end runs of the apps)
 test-fast: $(STAMP)
