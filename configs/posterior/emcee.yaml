@@ -2,7 +2,7 @@
 # EnsembleSampler), used by `pepperjax estimate posterior=emcee` (columns cp_cov_*,
 # p_capture, needs_touch_check). method: the strategy, built from its _target_.
 # Fitted for the IDEAL rig profile (the twin without the real rig's systematic errors; for
-# rig=thesis use posterior=laplace_thesis, fitted last session with t tails). The discrepancy and
+# rig=thesis use posterior=laplace_thesis, fitted earlier with t tails). The discrepancy and
 # the touch-check rule (per CPD method) were fitted on training greenhouse scenes (seeds 101, 102;
 # 55 and 60 targets, 108 fitted rows per CPD method) and checked on held-out ones (seeds 201,
 # 202; 50 and 38 targets, 88 fitted fruits per CPD method; docs/figures/posterior_coverage.md) by
