@@ -93,10 +93,12 @@ def test_toy_laplace_matches_quadrature(toy):
     assert toy.lap.diagnostics.ok
 
 
-def test_toy_emcee_matches_quadrature(toy):
+@pytest.mark.parametrize("backend", ["jax", "emcee"])
+def test_toy_emcee_matches_quadrature(toy, backend):
+    # both backends run the stretch move (the JAX scan and the emcee library): same posterior
     post = stem_posterior(
-        toy.X, toy.ref, method=Emcee(n_walkers=16, n_steps=1200, burn=200), model=CONE,
-        options=TOY, prior=TOY_PRIOR, seed=3,
+        toy.X, toy.ref, method=Emcee(n_walkers=16, n_steps=1200, burn=200, backend=backend),
+        model=CONE, options=TOY, prior=TOY_PRIOR, seed=3,
     )  # fmt: skip
     d = post.diagnostics
     assert d.ok and 0.2 < d.acceptance < 0.9 and d.ess > 200
@@ -112,8 +114,9 @@ def test_toy_emcee_matches_quadrature(toy):
 def test_short_chain_warns(toy):
     with pytest.warns(ChainTooShortWarning):
         post = stem_posterior(
-            toy.X, toy.ref, method=Emcee(n_walkers=8, n_steps=30, burn=10), model=CONE,
-            options=TOY, prior=TOY_PRIOR, seed=0,
+            # 20 kept steps against tau ~ 2 (both backends): 50 tau is out of reach for any seed
+            toy.X, toy.ref, model=CONE, options=TOY, prior=TOY_PRIOR, seed=0,
+            method=Emcee(n_walkers=8, n_steps=30, burn=10, min_tau_multiple=50.0),
         )  # fmt: skip
     assert post.diagnostics.status == "short_chain"
 
@@ -286,6 +289,8 @@ def test_bad_input_names_the_field():
     X, R, t = _cloud(seed=0, n_grid=8)
     with pytest.raises(InputError, match="n_walkers"):
         Emcee(n_walkers=7)
+    with pytest.raises((InputError, TypeCheckError), match="backend"):
+        Emcee(backend="numpyro")
     with pytest.raises(InputError, match="n_walkers"):
         stem_posterior(X, _pose(R, t), method=Emcee(n_walkers=8))  # 11 parameters need >= 22
     # the type-check hook of the tests names the argument first; without it, InputError does

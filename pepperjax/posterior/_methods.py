@@ -48,8 +48,7 @@ class Laplace:
 
 @dataclasses.dataclass(frozen=True)
 class Emcee:
-    """Posterior draws by emcee's affine-invariant ensemble sampler (``vectorize=True``: one
-    jit-compiled log-probability call vmapped over the walkers).
+    """Posterior draws by emcee's affine-invariant ensemble sampler (the stretch move).
 
     Attributes
     ----------
@@ -62,6 +61,12 @@ class Emcee:
     min_tau_multiple : float
         Warn (:class:`ChainTooShortWarning`, status ``"short_chain"``) when the kept chain is
         shorter than this many integrated autocorrelation times.
+    backend : {"jax", "emcee"}
+        ``"jax"``: the same move as emcee's default ``StretchMove``, the whole chain one
+        jit-compiled ``lax.scan`` (no Python round trip per step; compiled once per ensemble
+        size, chain length and subsample size). ``"emcee"``: the library's
+        ``EnsembleSampler(vectorize=True)``, one call of the jit-compiled, vmapped
+        log-probability per half-step. Same chain, different random streams.
     """
 
     n_walkers: int = 32
@@ -70,8 +75,11 @@ class Emcee:
     thin: int = 1
     init: Literal["map", "reference"] = "map"
     min_tau_multiple: float = 10.0
+    backend: Literal["jax", "emcee"] = "jax"
 
     def __post_init__(self):
+        if self.backend not in ("jax", "emcee"):
+            raise InputError("backend", self.backend, "must be 'jax' or 'emcee'")
         if not isinstance(self.n_walkers, int) or self.n_walkers < 2 or self.n_walkers % 2:
             raise InputError("n_walkers", self.n_walkers, "must be an even int >= 2")
         ok = isinstance(self.n_steps, int) and isinstance(self.burn, int)
@@ -246,6 +254,7 @@ def stem_posterior(
         init=method.init,
         min_tau_multiple=method.min_tau_multiple,
         seed=seed,
+        backend=method.backend,
     )
     cp_mean = ch.cp.mean(axis=0)
     pe = cp_mean if pe is None else pe
