@@ -25,6 +25,7 @@ fit:                     # task=fit: pepperjax.prototype1_study.fit_study
   repeats: 6             # tables per slice-offset level, manipulator exact
   slice_sd_mm: [0, 1.5, 3, 6]   # slice-to-slice offset levels (std, mm) profiled
   splits: [pitch, roll]  # held out: the rows with set pitch (roll) 75; the first is the thesis rig's
+  level_effect: true     # also fit an error shared by a table's scans at one set angle (false: offset + spread only)
 
 dataset_path: null      # an existing dataset of `pepperjax simulate prototype1` (null: cached twins)
 figures: true           # fig_3_6_front.png, fig_3_7_isometric.png: the greenhouse fits

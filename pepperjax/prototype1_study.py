@@ -68,7 +68,8 @@ class StudySettings:
     dataset; ``dataset_path``: an existing ``prototype1`` dataset instead of the cached ones;
     ``cache_dir``: where the cached datasets live. ``task``: ``study`` (:func:`run`) or ``fit``
     (:func:`fit_study`: the thesis rig's fit, with ``fit_seed``, ``fit_repeats`` tables per
-    level of ``fit_slice_sd_mm``, and the held-out ``fit_splits``, the first the one used) or
+    level of ``fit_slice_sd_mm``, and the held-out ``fit_splits``, the first the one used;
+    ``fit_level_effect``: fit the manipulator error shared per table and set angle too) or
     ``cpd`` (:func:`cpd_study`: ICP and CPD rigid variants on the same lab clusters).
     """
 
@@ -91,6 +92,7 @@ class StudySettings:
     fit_repeats: int = 6
     fit_slice_sd_mm: tuple[float, ...] = (0.0, 1.5, 3.0, 6.0)
     fit_splits: tuple[str, ...] = ("pitch", "roll")
+    fit_level_effect: bool = True
 
     def __post_init__(self):
         from .sim import prototype1 as s1
@@ -170,7 +172,10 @@ def lab_dataset(rig: str, s: StudySettings, *, log: Callable[[str], Any] = print
     """The cached ``prototype1`` dataset of rig profile ``rig`` (written on first use)."""
     from .sim import prototype1 as s1
 
-    key = json.dumps([rig, s.seed, s.repeats, list(s.angles_deg), s.n_greenhouse, 2])
+    # the profile's values are in the key: a refitted rig of the same name is a new dataset
+    values = {k: v for k, v in dataclasses.asdict(s1.RIGS[rig]).items() if k != "sources"}
+    key = json.dumps([rig, s.seed, s.repeats, list(s.angles_deg), s.n_greenhouse, 2, values],
+                     sort_keys=True, default=str)  # fmt: skip
     tag = hashlib.sha256(key.encode()).hexdigest()[:10]
     path = Path(s.cache_dir).expanduser() / f"prototype1-{rig}-s{s.seed}-{tag}"
     if not (path / "done.json").exists():
@@ -589,6 +594,7 @@ def estimation_bank(
             servo_bias_deg=(0.0, 0.0),
             servo_sd_deg=0.0,
             servo_sd_axes_deg=None,
+            servo_level_sd_deg=None,
         )
         bar = None
         if progress:
@@ -609,27 +615,31 @@ class RigFit:
     """The fit of the manipulator and slice-offset errors to some rows of Table 3-1.
 
     Model, per axis ``a`` (roll, pitch) and scan ``c`` (Table 3-1 angles, deg): the error
-    ``e = set - calculated = -(b_a + s_a z) + g_c``, where the manipulator stands at
-    ``true = set + b_a + s_a z`` (``z`` standard normal per scan and axis) and ``g_c`` is the
-    pipeline's own error at that setting (the estimation bank at slice-offset level
-    ``slice_sd_mm``). A pure angle offset of the target adds to the error exactly in this
+    ``e = set - calculated = -(b_a + u_a + s_a z) + g_c``, where the manipulator stands at
+    ``true = set + b_a + u_a + s_a z`` (``z`` standard normal per scan and axis; ``u_a`` shared
+    by the scans of one table at the same set angle of axis ``a``, ``N(0, tau_a^2)``) and
+    ``g_c`` is the pipeline's own error at that setting (the estimation bank at slice-offset
+    level ``slice_sd_mm``). A pure angle offset of the target adds to the error exactly in this
     approximation; ``g_c`` is taken as ``N(m_c, sigma_a^2)`` with ``m_c`` the bank's mean at
     setting ``c`` and ``sigma_a^2`` its pooled within-setting variance (``K`` scans each), so
-    ``e_c - m_c ~ N(-b_a, s_a^2 + sigma_a^2 (1 + 1/K))``. Per level ``b_a`` and
-    ``V_a = s_a^2 + sigma_a^2 (1 + 1/K)`` are the REML estimates (closed form; ``V_a`` no less
-    than ``sigma_a^2 (1 + 1/K)``, i.e. ``s_a >= 0``).
+    ``e_c - m_c ~ N(-b_a - u_a, V_a)``, ``V_a = s_a^2 + sigma_a^2 (1 + 1/K)``. Per level, ``b_a``
+    (generalised least squares) and ``s_a >= 0``, ``tau_a >= 0`` are REML estimates: in closed
+    form without the shared term (``level_effect=False``, ``tau_a = 0``), numerically with it.
 
-    Identifiability: the errors determine ``b_a`` and the total spread ``V_a``; the slice-offset
-    level only has an upper bound (above it the pipeline's own error is wider than the errors,
-    and the REML likelihood falls), and below it trades against ``s_a`` at an equal likelihood.
-    The level chosen is the largest one at which both axes' spread is not clipped (§3.2.4
-    reports "great slice-to-slice variations": as much of the spread to the sensor as the
-    errors allow); if there is none, the one of highest REML likelihood summed over both axes.
+    Identifiability: the errors determine ``b_a``, the total spread and how much of it the scans
+    at one set angle share; the slice-offset level only has an upper bound (above it the
+    pipeline's own error is wider than the errors, and the REML likelihood falls), and below it
+    trades against ``s_a`` at an equal likelihood. The level chosen is the largest one at which
+    both axes' ``s_a`` is not clipped at 0 (§3.2.4 reports "great slice-to-slice variations": as
+    much of the spread to the sensor as the errors allow); if there is none, the one of highest
+    REML likelihood summed over both axes.
 
     Fields: ``split`` (the held-out axis, :data:`FIT_SPLITS`), ``fit_rows`` / ``held_rows``
-    (Table 3-1 rows), ``slice_sd_mm``, ``bias_deg`` / ``sd_deg`` ((roll, pitch): ``b``, ``s``),
-    ``profile`` (one row per level: ``loglik``, ``b_*``, ``s_*``, ``sigma_*``), ``predicted``
-    (the held-out rows' predictive mean and std per axis, beside the thesis's).
+    (Table 3-1 rows), ``slice_sd_mm``, ``bias_deg`` / ``sd_deg`` / ``level_sd_deg`` ((roll,
+    pitch): ``b``, ``s``, ``tau``), ``profile`` (one row per level: ``loglik``, ``b_*``, ``s_*``,
+    ``tau_*``, ``sigma_*``), ``predicted`` (the held-out rows' predictive mean and std per axis,
+    beside the thesis's; with the shared term, its part shared by the held-out rows of one table
+    and set angle, ``pred_shared_sd_*``, and the group, ``group_*``), ``level_effect``.
     """
 
     split: str
@@ -640,6 +650,8 @@ class RigFit:
     sd_deg: tuple[float, float]
     profile: pd.DataFrame
     predicted: pd.DataFrame
+    level_sd_deg: tuple[float, float] = (0.0, 0.0)
+    level_effect: bool = False
 
 
 def _bank_level(bank: pd.DataFrame, level: float) -> tuple[pd.DataFrame, dict, int]:
@@ -661,17 +673,71 @@ def _split_rows(table: pd.DataFrame, split: str, held_angle: float = 75.0):
     return table[~held], table[held]
 
 
+def _groups(rows: pd.DataFrame, axis: str) -> list:
+    """The shared-error group of each row for ``axis``: (table, set angle of that axis)."""
+    rep = rows["repeat"] if "repeat" in rows else pd.Series(0, index=rows.index)
+    return list(zip(rep.astype(int), rows[f"set_{axis}_deg"].astype(float), strict=True))
+
+
+def _reml_one_way(r: np.ndarray, groups: list, floor: float, level_effect: bool) -> dict:
+    """REML fit of ``r = mu + w_g + eps`` (``w_g ~ N(0, tau^2)`` per group, ``eps ~ N(0, V)``,
+    ``V = floor + s^2``): ``mu`` (GLS), ``s``, ``tau`` (0 unless ``level_effect``), ``V`` and the
+    restricted log-likelihood. Without the shared term it is the closed form
+    ``V = max(S / (n - 1), floor)``."""
+    n = len(r)
+    keys = sorted(set(groups))
+    idx = np.array([keys.index(g) for g in groups])
+    ng = np.bincount(idx, minlength=len(keys)).astype(float)
+    Rg = np.bincount(idx, weights=r, minlength=len(keys))
+    Qg = np.bincount(idx, weights=r**2, minlength=len(keys))
+
+    def reml(V: float, t2: float) -> tuple[float, float]:
+        d = V + ng * t2
+        A = float(np.sum(ng / d))
+        B = float(np.sum(Rg / d))
+        rSr = float(np.sum(Qg - t2 * Rg**2 / d)) / V
+        logdet = float(np.sum((ng - 1) * np.log(V) + np.log(d)))
+        ll = -0.5 * ((n - 1) * np.log(2 * np.pi) + logdet + np.log(A) + rSr - B**2 / A)
+        return ll, B / A
+
+    S = float(np.sum((r - r.mean()) ** 2))
+    if not level_effect:
+        V = max(S / (n - 1), floor)
+        ll, mu = reml(V, 0.0)
+        return {"mu": mu, "s": float(np.sqrt(V - floor)), "tau": 0.0, "V": V, "loglik": ll,
+                "free": bool(S / (n - 1) >= floor)}  # fmt: skip
+    from scipy.optimize import minimize
+
+    def nll(p):
+        return -reml(floor + p[0] ** 2, p[1] ** 2)[0]
+
+    scale = float(np.sqrt(max(S / max(n - 1, 1), 1e-6)))
+    best = None
+    for s0, t0 in ((0.5, 0.5), (0.0, 1.0), (1.0, 0.0), (0.1, 0.1)):
+        res = minimize(nll, [s0 * scale, t0 * scale], method="L-BFGS-B",
+                       bounds=[(0.0, None), (0.0, None)])  # fmt: skip
+        if best is None or res.fun < best.fun:
+            best = res
+    s_, t_ = (float(abs(v)) for v in best.x)
+    V = floor + s_**2
+    ll, mu = reml(V, t_**2)
+    return {"mu": mu, "s": s_, "tau": t_, "V": V, "loglik": ll, "free": s_ > 1e-3}
+
+
 def fit_rig(
     table: pd.DataFrame,
     bank: pd.DataFrame,
     *,
     split: str | None = "pitch",
     held_angle: float = 75.0,
+    level_effect: bool = False,
 ) -> RigFit:
     """Fit the manipulator's per-axis offset and spread and the slice-offset level to the rows of
-    ``table`` (Table 3-1's columns; several rows per setting allowed) whose set ``split`` angle
-    is not ``held_angle``; predict the held-out rows (model: :class:`RigFit`). ``split=None``
-    fits every row (nothing held out). ``bank``: :func:`estimation_bank`.
+    ``table`` (Table 3-1's columns; several rows per setting allowed, a ``repeat`` column names
+    the table of each) whose set ``split`` angle is not ``held_angle``; predict the held-out
+    rows (model: :class:`RigFit`). ``split=None`` fits every row (nothing held out).
+    ``level_effect``: fit the error shared per table and set angle too. ``bank``:
+    :func:`estimation_bank`.
     """
     if split is not None and split not in FIT_SPLITS:
         raise InputError("split", split, f"expected one of {FIT_SPLITS} or None")
@@ -691,46 +757,57 @@ def fit_rig(
         for a in _AXES:
             m = means.reindex(pd.MultiIndex.from_frame(fit_rows[keys]))[f"err_{a}_deg"]
             r = fit_rows[f"err_{a}_deg"].to_numpy() - m.to_numpy()
-            n = len(r)
             floor = var[a] * (1 + 1 / k)
-            S = float(np.sum((r - r.mean()) ** 2))
-            V = max(S / (n - 1), floor)
-            rec[f"free_{a}"] = bool(S / (n - 1) >= floor)
-            rec["loglik"] += -0.5 * ((n - 1) * np.log(2 * np.pi * V) + S / V + np.log(n))
+            f = _reml_one_way(r, _groups(fit_rows, a), floor, level_effect)
+            rec["loglik"] += f["loglik"]
             rec.update(
                 {
-                    f"b_{a}": -float(r.mean()),
-                    f"s_{a}": float(np.sqrt(V - floor)),
+                    f"free_{a}": f["free"],
+                    f"b_{a}": -f["mu"],
+                    f"s_{a}": f["s"],
+                    f"tau_{a}": f["tau"],
                     f"sigma_{a}": float(np.sqrt(var[a])),
-                    f"V_{a}": V,
-                    f"n_{a}": n,
+                    f"V_{a}": f["V"],
+                    f"n_{a}": len(r),
+                    f"_r_{a}": r,
                 }
             )
         prof.append(rec)
         per_level[float(level)] = means
     if not prof:
         raise InputError("bank", len(bank), "no level with >= 2 ok scans per setting")
+    residuals = [{k: rec.pop(k) for k in list(rec) if k.startswith("_r_")} for rec in prof]
     profile = pd.DataFrame(prof)
     free = profile.free_roll & profile.free_pitch
     if free.any():  # the largest level the errors' spread allows (see RigFit)
-        best = profile[free].sort_values("slice_sd_mm").iloc[-1]
+        i_best = int(profile[free].sort_values("slice_sd_mm").index[-1])
     else:
-        best = profile.loc[profile.loglik.idxmax()]
+        i_best = int(profile.loglik.idxmax())
+    best = profile.loc[i_best]
     means = per_level[float(best.slice_sd_mm)]
-    pred = []
-    for r in held.itertuples():
-        rec = {"set_roll_deg": r.set_roll_deg, "set_pitch_deg": r.set_pitch_deg}
-        for a in _AXES:
+    pred = [{"set_roll_deg": r.set_roll_deg, "set_pitch_deg": r.set_pitch_deg} for r in
+            held.itertuples()]  # fmt: skip
+    for a in _AXES:
+        V, t2, mu = float(best[f"V_{a}"]), float(best[f"tau_{a}"]) ** 2, -float(best[f"b_{a}"])
+        r_fit, g_fit = residuals[i_best][f"_r_{a}"], _groups(fit_rows, a)
+        ng = {g: g_fit.count(g) for g in set(g_fit)}
+        A = sum(n / (V + n * t2) for n in ng.values())
+        for rec, r, g in zip(pred, held.itertuples(), _groups(held, a), strict=True):
             m = float(means.loc[(r.set_roll_deg, r.set_pitch_deg), f"err_{a}_deg"])
-            V = float(best[f"V_{a}"])
+            n_g = ng.get(g, 0)
+            k_g = n_g * t2 / (V + n_g * t2)  # BLUP shrinkage of the group's mean residual
+            mean_g = float(np.mean([x for x, h in zip(r_fit, g_fit, strict=True) if h == g])) \
+                if n_g else 0.0  # fmt: skip
             rec.update(
                 {
                     f"thesis_err_{a}_deg": getattr(r, f"err_{a}_deg"),
-                    f"pred_mean_{a}_deg": m - float(best[f"b_{a}"]),
-                    f"pred_sd_{a}_deg": float(np.sqrt(V * (1 + 1 / best[f"n_{a}"]))),
+                    f"pred_mean_{a}_deg": m + mu + k_g * (mean_g - mu),
+                    f"pred_sd_{a}_deg": float(np.sqrt(V + t2 * (1 - k_g) + (1 - k_g) ** 2 / A)),
                 }
             )
-        pred.append(rec)
+            if level_effect:
+                rec[f"pred_shared_sd_{a}_deg"] = float(np.sqrt(t2 * (1 - k_g)))
+                rec[f"group_{a}"] = f"{g[0]}:{g[1]:g}"
     return RigFit(
         split=str(split),
         fit_rows=fit_rows.reset_index(drop=True),
@@ -740,6 +817,8 @@ def fit_rig(
         sd_deg=(float(best.s_roll), float(best.s_pitch)),
         profile=profile,
         predicted=pd.DataFrame(pred),
+        level_sd_deg=(float(best.tau_roll), float(best.tau_pitch)),
+        level_effect=bool(level_effect),
     )
 
 
@@ -747,11 +826,13 @@ def fitted_rig(fit: RigFit, *, base: str = "thesis-assumed", name: str = "thesis
     """The rig profile ``base`` with the fitted slice offset and manipulator errors."""
     from .sim import prototype1 as s1
 
+    level = tuple(round(v, 2) for v in fit.level_sd_deg) if fit.level_effect else None
     return s1.RIGS[base].with_values(
         name=name,
         slice_sd_mm=round(fit.slice_sd_mm, 3),
         servo_bias_deg=tuple(round(v, 2) for v in fit.bias_deg),
         servo_sd_axes_deg=tuple(round(v, 2) for v in fit.sd_deg),
+        servo_level_sd_deg=level,
     )
 
 
@@ -783,12 +864,19 @@ def _assumed_prediction(held: pd.DataFrame, bank: pd.DataFrame) -> pd.DataFrame 
 
 def _held_out_mae(pred: pd.DataFrame, *, n_draws: int = 20000, seed: int = 0) -> dict:
     """Predictive mean and 90 % range of the held-out rows' mean |error| per axis (Gaussian
-    draws from ``pred``), the thesis's value and its predictive quantile."""
+    draws from ``pred``; rows of one ``group_*`` share their ``pred_shared_sd_*`` part), the
+    thesis's value and its predictive quantile."""
     rng = np.random.default_rng(seed)
     out = {}
     for a in _AXES:
         mu, sd = pred[f"pred_mean_{a}_deg"].to_numpy(), pred[f"pred_sd_{a}_deg"].to_numpy()
-        draws = np.abs(mu + sd * rng.standard_normal((n_draws, len(mu)))).mean(1)
+        z = sd * rng.standard_normal((n_draws, len(mu)))
+        if f"group_{a}" in pred:  # rows of one table and set angle share part of the error
+            sh = pred[f"pred_shared_sd_{a}_deg"].to_numpy()
+            codes, groups = pd.factorize(pred[f"group_{a}"])
+            zg = rng.standard_normal((n_draws, len(groups)))[:, codes]
+            z = np.sqrt(np.maximum(sd**2 - sh**2, 0.0)) * z / np.where(sd > 0, sd, 1.0) + sh * zg
+        draws = np.abs(mu + z).mean(1)
         th = float(pred[f"thesis_err_{a}_deg"].abs().mean())
         lo, hi = np.quantile(draws, [0.05, 0.95])
         out[a] = {
@@ -808,7 +896,8 @@ def _fit_markdown(fits: list[RigFit], bank: pd.DataFrame, s: StudySettings) -> t
         f"Estimation bank: seed {s.fit_seed}, {s.fit_repeats} tables of 9 scans per slice-offset "
         f"level ({', '.join(f'{v:g}' for v in s.fit_slice_sd_mm)} mm), manipulator exact, "
         f"{int((bank.status == 'ok').sum())} of {len(bank)} scans ok. Model and estimates: "
-        "`pepperjax.prototype1_study.RigFit` (REML, closed form per level).",
+        "`pepperjax.prototype1_study.RigFit` (REML per level: closed form without the term "
+        "shared per set angle, numerical with it).",
         "",
     ]
     summary: dict[str, Any] = {}
@@ -819,28 +908,33 @@ def _fit_markdown(fits: list[RigFit], bank: pd.DataFrame, s: StudySettings) -> t
         md += [
             f"### Split `{fit.split}`: fitted on {len(fit.fit_rows)} rows, held out {held_txt}",
             "",
-            "| slice sd [mm] | REML log-lik | b roll | s roll | sigma roll | b pitch | s pitch | "
-            "sigma pitch |",
-            "|---|---|---|---|---|---|---|---|",
+            "| slice sd [mm] | REML log-lik | b roll | s roll | tau roll | sigma roll | b pitch | "
+            "s pitch | tau pitch | sigma pitch |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in fit.profile.itertuples():
             md.append(
                 f"| {r.slice_sd_mm:g} | {r.loglik:.2f} | {r.b_roll:.2f} | {r.s_roll:.2f} | "
-                f"{r.sigma_roll:.2f} | {r.b_pitch:.2f} | {r.s_pitch:.2f} | "
-                f"{r.sigma_pitch:.2f} |"
+                f"{r.tau_roll:.2f} | {r.sigma_roll:.2f} | {r.b_pitch:.2f} | {r.s_pitch:.2f} | "
+                f"{r.tau_pitch:.2f} | {r.sigma_pitch:.2f} |"
             )
         md += [
             "",
             f"Fitted: slice offset {fit.slice_sd_mm:g} mm, manipulator offset (roll, pitch) "
             f"({fit.bias_deg[0]:.2f}, {fit.bias_deg[1]:.2f}) deg, per-pose std "
-            f"({fit.sd_deg[0]:.2f}, {fit.sd_deg[1]:.2f}) deg (b: true - set; sigma: the "
-            "pipeline's own error std at that level).",
+            f"({fit.sd_deg[0]:.2f}, {fit.sd_deg[1]:.2f}) deg, std shared per set angle "
+            f"({fit.level_sd_deg[0]:.2f}, {fit.level_sd_deg[1]:.2f}) deg (b: true - set; tau: "
+            "the error shared by a table's scans at one set angle, "
+            + ("fitted" if fit.level_effect else "not fitted, 0")
+            + "; sigma: the pipeline's own error std at that level).",
             "",
         ]
         rec: dict[str, Any] = {
             "slice_sd_mm": fit.slice_sd_mm,
             "bias_deg": fit.bias_deg,
             "sd_deg": fit.sd_deg,
+            "level_sd_deg": fit.level_sd_deg,
+            "level_effect": fit.level_effect,
             "profile": fit.profile.to_dict("records"),
         }
         if len(fit.held_rows):
@@ -916,13 +1010,17 @@ def fit_study(s: StudySettings, out_dir: str | Path, *, log: Callable[[str], Any
         bank.to_csv(cache, index=False)
     bank.to_csv(out / "estimation_bank.csv", index=False, float_format="%.4f")
     table = p1.thesis_table_3_1()
-    fits = [fit_rig(table, bank, split=sp) for sp in s.fit_splits]
-    fits.append(dataclasses.replace(fit_rig(table, bank, split=None), split="all rows"))
+    lv = bool(s.fit_level_effect)
+    fits = [fit_rig(table, bank, split=sp, level_effect=lv) for sp in s.fit_splits]
+    fits.append(
+        dataclasses.replace(fit_rig(table, bank, split=None, level_effect=lv), split="all rows")
+    )
     text, summary = _fit_markdown(fits, bank, s)
     rig = fitted_rig(fits[0])
     text += (
         f"\nThe `thesis` rig (split `{fits[0].split}`): slice_sd_mm {rig.slice_sd_mm}, "
-        f"servo_bias_deg {rig.servo_bias_deg}, servo_sd_axes_deg {rig.servo_sd_axes_deg}.\n"
+        f"servo_bias_deg {rig.servo_bias_deg}, servo_sd_axes_deg {rig.servo_sd_axes_deg}, "
+        f"servo_level_sd_deg {rig.servo_level_sd_deg}.\n"
     )
     (out / "rig_fit.md").write_text(text)
     (out / "rig_fit.json").write_text(json.dumps(summary, indent=2, default=float))

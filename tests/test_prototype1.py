@@ -338,6 +338,61 @@ def test_rig_fit_recovers_known_parameters_from_simulated_tables():
         study.fit_rig(table, bank, split="yaw")
 
 
+def test_rig_fit_recovers_an_error_shared_per_set_angle():
+    # the fit's model with the shared term: 60 tables, each drawing one roll error per set roll
+    # and one pitch error per set pitch (tau (2.5, 0)), on top of offset and per-scan spread
+    rng = np.random.default_rng(12)
+    grid = [(r, p) for r in s1.SET_ANGLES_DEG for p in s1.SET_ANGLES_DEG]
+    means = {rp: tuple(rng.normal(scale=0.7, size=2)) for rp in grid}
+    bank = _synthetic_bank(rng, (0.0,), 30, lambda level: (0.5, 0.6), means)
+    b, sd, tau = np.array([1.0, 4.0]), np.array([1.5, 1.0]), np.array([2.5, 0.0])
+    rows = []
+    for k in range(60):
+        u = {(a, v): tau[a] * rng.standard_normal() for a in (0, 1) for v in s1.SET_ANGLES_DEG}
+        for r, p in grid:
+            g = np.array(means[(r, p)]) + np.array([0.5, 0.6]) * rng.standard_normal(2)
+            e = -(b + np.array([u[(0, r)], u[(1, p)]]) + sd * rng.standard_normal(2)) + g
+            rows.append(dict(set_roll_deg=r, set_pitch_deg=p, err_roll_deg=e[0],
+                             err_pitch_deg=e[1], repeat=k))  # fmt: skip
+    table = pd.DataFrame(rows)
+    fit = study.fit_rig(table, bank, split=None, level_effect=True)
+    np.testing.assert_allclose(fit.bias_deg, b, atol=0.6)
+    np.testing.assert_allclose(fit.sd_deg, sd, atol=0.3)
+    np.testing.assert_allclose(fit.level_sd_deg, tau, atol=0.5)
+    # without the term the shared part is read as per-scan spread: the same total
+    flat = study.fit_rig(table, bank, split=None, level_effect=False)
+    assert flat.level_sd_deg == (0.0, 0.0)
+    assert abs(flat.sd_deg[0] - np.hypot(*fit.sd_deg[:1], fit.level_sd_deg[0])) < 0.3
+    # held out (set pitch 75): roll rows share their table's set-roll error with fitted rows, so
+    # the prediction uses it (BLUP) and is calibrated; more likely than the model without it
+    fit = study.fit_rig(table, bank, split="pitch", level_effect=True)
+    pr = fit.predicted
+    z = (pr.thesis_err_roll_deg - pr.pred_mean_roll_deg) / pr.pred_sd_roll_deg
+    assert abs(z.mean()) < 0.3 and 0.8 < z.std() < 1.2
+    assert (pr.pred_sd_roll_deg < study.fit_rig(table, bank, split="pitch").predicted
+            .pred_sd_roll_deg).all()  # fmt: skip
+    assert fit.profile.loglik.max() > flat.profile.loglik.max()
+    h = study._held_out_mae(pr)
+    assert h["roll"]["pred_lo"] < h["roll"]["pred_mean"] < h["roll"]["pred_hi"]
+
+
+def test_shared_manipulator_error_per_set_angle_in_the_twin():
+    # no shared term: the scans of a table draw exactly as before (zero offsets)
+    assert set(s1.level_offsets(3, 0, s1.SET_ANGLES_DEG, s1.RIGS["ideal"]).values()) == {0.0}
+    rig = s1.Prototype1Rig(servo_bias_deg=(1.0, -2.0), servo_sd_axes_deg=(0.0, 0.0),
+                           servo_level_sd_deg=(3.0, 0.0))  # fmt: skip
+    off = s1.level_offsets(5, 1, s1.SET_ANGLES_DEG, rig)
+    assert off == s1.level_offsets(5, 1, (60.0, 90.0, 75.0), rig)  # order-free draws
+    assert all(off[(1, a)] == 0.0 for a in s1.SET_ANGLES_DEG)
+    assert len({off[(0, a)] for a in s1.SET_ANGLES_DEG}) == 3
+    assert off != s1.level_offsets(5, 2, s1.SET_ANGLES_DEG, rig)  # drawn anew per table
+    m = s1.lab_measurement(75.0, 60.0, rng=np.random.default_rng(8), rig=rig,
+                           level_offset_deg=(off[(0, 75.0)], 0.0))  # fmt: skip
+    assert m.true_roll_deg == 75.0 + 1.0 + off[(0, 75.0)] and m.true_pitch_deg == 58.0
+    with pytest.raises(InputError, match="servo_level_sd_deg"):
+        s1.Prototype1Rig(servo_level_sd_deg=(-1.0, 0.0))
+
+
 def test_manipulator_spread_per_axis():
     rig = s1.Prototype1Rig(servo_bias_deg=(1.0, -2.0), servo_sd_axes_deg=(0.0, 3.0))
     m = s1.lab_measurement(75.0, 60.0, rng=np.random.default_rng(8), rig=rig)

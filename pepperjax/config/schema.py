@@ -413,6 +413,7 @@ class P1FitConf:
     repeats: int = 6
     slice_sd_mm: list[float] = field(default_factory=lambda: [0.0, 1.5, 3.0, 6.0])
     splits: list[str] = field(default_factory=lambda: ["pitch", "roll"])
+    level_effect: bool = True  # fit the manipulator error shared per table and set angle
 
 
 @dataclass

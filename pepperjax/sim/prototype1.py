@@ -28,8 +28,9 @@ Rig profiles (:class:`~pepperjax.sim.profiles.RigProfile`, fields read here): ``
 offset per slice), ``incidence_bias_mm``, ``slider_sd_mm`` (std of each hand-made step of the
 slider; the steps accumulate, the estimator assumes exact 2.5 mm), ``servo_bias_deg`` and
 ``servo_sd_deg`` (the manipulator's (roll, pitch) offset and per-pose error std; a
-:class:`Prototype1Rig`'s ``servo_sd_axes_deg`` gives the std per axis; Table 3-1 angles:
-true = set + bias + noise). :data:`RIGS` holds ``ideal``,
+:class:`Prototype1Rig`'s ``servo_sd_axes_deg`` gives the std per axis and
+``servo_level_sd_deg`` the std of an error shared by a table's scans at one set angle; Table 3-1
+angles: true = set + bias + shared + noise). :data:`RIGS` holds ``ideal``,
 ``thesis`` (fitted to Table 3-1's rows with set pitch 90 and 60) and ``thesis-assumed`` (the
 values before the fit).
 
@@ -67,6 +68,8 @@ __all__ = [
     "lab_measurement",
     "lab_study",
     "lab_test",
+    "level_offsets",
+    "servo_level_sd_of",
     "servo_sd_of",
     "simulate_settings",
     "to_measurement",
@@ -80,21 +83,52 @@ SET_ANGLES_DEG = (90.0, 75.0, 60.0)
 @dataclass(frozen=True)
 class Prototype1Rig(RigProfile):
     """A :class:`~pepperjax.sim.profiles.RigProfile` whose manipulator spread may differ per
-    axis: ``servo_sd_axes_deg`` (roll, pitch; deg) replaces ``servo_sd_deg`` when given."""
+    axis: ``servo_sd_axes_deg`` (roll, pitch; deg) replaces ``servo_sd_deg`` when given.
+
+    ``servo_level_sd_deg`` (roll, pitch; deg): the std of an error shared by every scan of one
+    table at the same set angle of that axis (a joint's repeatable error at a commanded
+    position, or a set angle read off the protractor once per level), drawn anew per table.
+    """
 
     servo_sd_axes_deg: tuple[float, float] | None = None
+    servo_level_sd_deg: tuple[float, float] | None = None
 
     def __post_init__(self):
         super().__post_init__()
-        v = self.servo_sd_axes_deg
-        if v is not None and (np.shape(v) != (2,) or np.any(np.asarray(v, float) < 0)):
-            raise InputError("servo_sd_axes_deg", v, "expected (roll, pitch) >= 0")
+        for name in ("servo_sd_axes_deg", "servo_level_sd_deg"):
+            v = getattr(self, name)
+            if v is not None and (np.shape(v) != (2,) or np.any(np.asarray(v, float) < 0)):
+                raise InputError(name, v, "expected (roll, pitch) >= 0")
 
 
 def servo_sd_of(rig: RigProfile) -> np.ndarray:
     """The manipulator's per-pose error std (roll, pitch) of a rig profile (deg)."""
     axes = getattr(rig, "servo_sd_axes_deg", None)
     return np.asarray(axes if axes is not None else (rig.servo_sd_deg,) * 2, float)
+
+
+def servo_level_sd_of(rig: RigProfile) -> np.ndarray:
+    """The std (roll, pitch) of the manipulator's error shared per table and set angle (deg)."""
+    v = getattr(rig, "servo_level_sd_deg", None)
+    return np.zeros(2) if v is None else np.asarray(v, float)
+
+
+def level_offsets(
+    seed: int, repeat: int, angles_deg: tuple[float, ...], rig: RigProfile
+) -> dict[tuple[int, float], float]:
+    """Table ``repeat``'s shared manipulator errors: ``{(axis, set angle): deg}``, axis 0 roll,
+    1 pitch (zero without ``servo_level_sd_deg``). Each draw has its own generator, seeded by
+    ``(seed, repeat, axis, angle)``: independent of the other angles and of the scans' draws."""
+    sd = servo_level_sd_of(rig)
+    out = {}
+    for axis in (0, 1):
+        for a in angles_deg:
+            z = 0.0
+            if sd[axis] > 0:
+                rng = np.random.default_rng([int(seed), 3, int(repeat), axis, round(a * 100)])
+                z = float(sd[axis] * rng.standard_normal())
+            out[(axis, float(a))] = z
+    return out
 
 
 _ASSUMED_SOURCES = {
@@ -127,7 +161,8 @@ _THESIS_ASSUMED = Prototype1Rig(
 _THESIS_FITTED = dict(
     slice_sd_mm=0.0,
     servo_bias_deg=(1.41, 4.72),
-    servo_sd_axes_deg=(3.11, 0.0),
+    servo_sd_axes_deg=(1.64, 0.0),
+    servo_level_sd_deg=(2.95, 0.0),
 )
 
 RIGS: dict[str, RigProfile] = {
@@ -142,6 +177,8 @@ RIGS: dict[str, RigProfile] = {
             "slice_sd_mm": "fitted (Table 3-1 rows with set pitch 90, 60; profile over 0/1.5/3/6)",
             "servo_bias_deg": "fitted (Table 3-1 rows with set pitch 90, 60), roll and pitch",
             "servo_sd_axes_deg": "fitted (Table 3-1 rows with set pitch 90, 60), roll and pitch",
+            "servo_level_sd_deg": "fitted (Table 3-1 rows with set pitch 90, 60): the error "
+            "shared by a table's scans at one set angle",
             "servo_sd_deg": "not read: servo_sd_axes_deg gives the std per axis",
         },
     ),
@@ -413,18 +450,22 @@ def lab_measurement(
     noise: bool = True,
     n_slices: int = 100,
     step_mm: float = 2.5,
+    level_offset_deg: tuple[float, float] = (0.0, 0.0),
 ) -> LabMeasurement:
     """Scan the lab cylinder at one Table 3-1 setting (angles in deg, 90 = upright).
 
     ``noise=False`` turns every random source off (exact ranges, rounded to mm).
+    ``level_offset_deg``: the manipulator's (roll, pitch) error shared by the table's scans at
+    this set angle (:func:`level_offsets`), added to the true angles when ``noise``.
     """
     for name, v in (("set_roll_deg", set_roll_deg), ("set_pitch_deg", set_pitch_deg)):
         if not np.isfinite(v):
             raise InputError(name, v, "must be finite")
     bias = np.asarray(rig.servo_bias_deg, float)
     sd = servo_sd_of(rig) * (1.0 if noise else 0.0)
-    true_roll = set_roll_deg + bias[0] + sd[0] * rng.standard_normal()
-    true_pitch = set_pitch_deg + bias[1] + sd[1] * rng.standard_normal()
+    lv = np.asarray(level_offset_deg, float) * (1.0 if noise else 0.0)
+    true_roll = set_roll_deg + bias[0] + lv[0] + sd[0] * rng.standard_normal()
+    true_pitch = set_pitch_deg + bias[1] + lv[1] + sd[1] * rng.standard_normal()
     R = np.asarray(
         geometry.matrix_from_euler(np.radians(90 - true_roll), np.radians(90 - true_pitch), 0.0),
         np.float64,
@@ -527,16 +568,20 @@ def lab_test(
     Yields ``(repeat, LabMeasurement)``, table by table in Table 3-1's order (roll major,
     descending angles). Scan ``(repeat, roll, pitch)`` draws from its own generator, seeded by
     ``(seed, repeat, roll, pitch)``: a table does not depend on how many were drawn before it.
+    The table's errors shared per set angle (``servo_level_sd_deg``) come from
+    :func:`level_offsets`.
     """
     if repeats < 1:
         raise InputError("repeats", repeats, "must be >= 1")
     for k in range(int(repeats)):
+        lv = level_offsets(seed, k, angles_deg, rig)
         for roll in angles_deg:
             for pitch in angles_deg:
                 rng = np.random.default_rng(
                     [int(seed), 1, k, round(roll * 100), round(pitch * 100)]
                 )
-                yield k, lab_measurement(roll, pitch, rng=rng, rig=rig, **kw)
+                off = (lv[(0, float(roll))], lv[(1, float(pitch))])
+                yield k, lab_measurement(roll, pitch, rng=rng, rig=rig, level_offset_deg=off, **kw)
 
 
 def lab_study(
