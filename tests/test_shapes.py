@@ -221,3 +221,138 @@ def test_pipeline_fits_the_superellipsoid_after_cpd(tiny_angle_test):
         assert "shape" in est.timings_s  # the fit ran after CPD
         err = np.linalg.norm(est.cutting_point - np.asarray(m.truth.cutting_point_mm))
         assert err < 10.0
+
+
+
+# --- the Laplace posterior of the joint fit ---------------------------------------------------
+
+
+class _Objective:
+    """The fit's documented objective (module docstring of ``pepperjax.shapes._joint``), written
+    out independently of the package's residual code, in float64: ``theta = (omega (rad),
+    t (cm, about the points' centroid), z)``, ``R = R0 exp[omega]``, loss
+    ``0.5 sum w^2 c^2 log(1 + d^2/c^2) + 0.5 |(z - mu) / sd|^2`` with ``d`` the signed distance
+    of ``R^T (x - t)`` to the shape of ``z``; and the cutting point ``delta`` above the top."""
+
+    def __init__(self, X, R0, prior, w, c):
+        self.X, self.R0, self.w, self.c = X, R0, w, c
+        self.centre = X.mean(axis=0)
+        self.mu, self.sd = np.asarray(prior.mean, float), np.asarray(prior.sd, float)
+
+    def pose(self, th):
+        from scipy.spatial.transform import Rotation
+
+        return self.R0 @ Rotation.from_rotvec(th[:3]).as_matrix(), 10.0 * th[3:6] + self.centre
+
+    @staticmethod
+    def shape(z):
+        sig = 1.0 / (1.0 + np.exp(-z[3:5]))
+        return Superellipsoid(a=np.exp(z[0]), b=np.exp(z[1]), length=np.exp(z[2]),
+                              e1=0.1 + 1.9 * sig[0], e2=0.1 + 1.9 * sig[1],
+                              taper=0.9 * np.tanh(z[5]))  # fmt: skip
+
+    def residuals(self, th):  # the signed square roots of the terms: data, then prior
+        R, t = self.pose(th)
+        d = np.asarray(self.shape(th[6:]).signed_distance((self.X - t) @ R))
+        data = self.w * np.sign(d) * self.c * np.sqrt(np.log1p((d / self.c) ** 2))
+        return np.concatenate([data, (th[6:] - self.mu) / self.sd])
+
+    def loss(self, th):
+        r = self.residuals(th)
+        return 0.5 * float(r @ r)
+
+    def cutting_point(self, th, delta):
+        R, t = self.pose(th)
+        return R @ np.array([0.0, 0.0, np.exp(th[8]) + delta]) + t
+
+
+def _fd_hessian(f, x, h):
+    n = len(x)
+    H = np.zeros((n, n))
+    E = np.eye(n) * h
+    for i in range(n):
+        for j in range(i, n):
+            num = f(x + E[i] + E[j]) - f(x + E[i] - E[j]) - f(x - E[i] + E[j])
+            H[i, j] = H[j, i] = (num + f(x - E[i] - E[j])) / (4 * h * h)
+    return H
+
+
+def _fd_jacobian(f, x, h):
+    return np.stack([(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(len(x))], axis=-1)
+
+
+def _whitened(C, S):
+    """``L^-1 C L^-T`` for ``S = L L^T``: the identity when ``C = S`` (every direction alike)."""
+    Li = np.linalg.inv(np.linalg.cholesky(S))
+    return Li @ C @ Li.T
+
+
+def test_joint_laplace_against_finite_differences_of_the_objective():
+    """At a known optimum (noise-free points of the prior-mean shape at a known pose: every
+    residual is zero) the Laplace covariance is the inverse of the objective's Hessian by finite
+    differences; away from an optimum (noisy points, perturbed pose and shape) its Gauss-Newton
+    Hessian is ``J^T J`` of the residuals by finite differences. Both: the cutting point's
+    covariance is the delta method's (finite-difference Jacobian) plus the stem distance's
+    spread along the axis."""
+    from pepperjax.shapes import JointFit, joint_laplace
+
+    true = dict(a=17.0, b=19.0, length=88.0, e1=0.5, e2=1.1, taper=0.3)
+    prior = ShapePrior(mean=shape_coords(Superellipsoid(**true)),
+                       sd=jnp.array([0.1, 0.1, 0.1, 0.5, 0.8, 0.3]))  # fmt: skip
+    R = np.asarray(rodrigues_to_matrix(_OM), float)
+    with jax.enable_x64(True):  # the visible half's grid, on the surface to float64 precision
+        m64 = Superellipsoid(**true)
+        Y, ym = m64.grid(24)
+        Y = np.asarray(Y)[np.asarray(ym)]
+        assert np.abs(np.asarray(m64.signed_distance(Y))).max() < 1e-6
+    noise, c, n_eff, delta, delta_sd = 2.0, 1.5, 30.0, 10.0, 3.0
+    w = np.sqrt(n_eff / len(Y)) / noise
+    rng = np.random.default_rng(5)
+    for noisy in (False, True):
+        X = Y @ R.T + np.asarray(_T, float)
+        z, Rf, tf = np.asarray(prior.mean, float), R, np.asarray(_T, float)
+        if noisy:
+            X = X + rng.normal(size=X.shape)
+            z = z + np.array([0.05, -0.05, 0.03, 0.2, -0.3, 0.1])
+            Rf = R @ np.asarray(rodrigues_to_matrix(jnp.array([0.03, -0.02, 0.04])), float)
+            tf = tf + np.array([1.0, -2.0, 1.5])
+        X = X.astype(np.float32)
+        fit = JointFit(model=shape_from_coords(jnp.asarray(z, jnp.float32)),
+                       transform=Transform.similarity(Rf, 1.0, tf),
+                       coords=jnp.asarray(z, jnp.float32), loss=jnp.array(0.0),
+                       n_steps=jnp.array(0), converged=jnp.array(True))  # fmt: skip
+        lap = joint_laplace(X, fit, prior, noise_mm=noise, loss_scale_mm=c, n_eff=n_eff,
+                            n_fit=len(X), delta_mm=delta, delta_sd_mm=delta_sd)  # fmt: skip
+        assert lap.pd and np.all(np.isfinite(lap.theta_cov)) and np.all(np.isfinite(lap.cp_cov))
+        with jax.enable_x64(True):
+            obj = _Objective(np.asarray(X, float), Rf, prior, w, c)
+            theta = np.concatenate([np.zeros(3), (tf - obj.centre) / 10.0, z])
+            np.testing.assert_allclose(lap.theta, theta, atol=1e-4)
+            if not noisy:  # the optimum: the Hessian of the objective itself
+                H = _fd_hessian(obj.loss, theta, 1e-3)
+                g = _fd_jacobian(lambda th: np.array([obj.loss(th)]), theta, 1e-4)[0]  # noqa: B023
+                assert np.abs(g).max() < 1e-4 * np.abs(H).max()  # stationary
+            else:  # Gauss-Newton, both residual blocks
+                J = _fd_jacobian(obj.residuals, theta, 1e-5)
+                H = J.T @ J
+            np.testing.assert_allclose(_whitened(np.linalg.inv(H), lap.theta_cov), np.eye(12),
+                                       atol=0.02)  # fmt: skip
+            Jcp = _fd_jacobian(lambda th: obj.cutting_point(th, delta), theta, 1e-5)  # noqa: B023
+            a = Rf[:, 2]
+            want = Jcp @ np.linalg.inv(H) @ Jcp.T + delta_sd**2 * np.outer(a, a)
+            np.testing.assert_allclose(lap.cp, obj.cutting_point(theta, delta), atol=2e-3)
+            np.testing.assert_allclose(lap.axis, a, atol=1e-6)
+            np.testing.assert_allclose(_whitened(lap.cp_cov, want), np.eye(3), atol=0.02)
+
+
+def test_fit_points_are_spread_evenly_over_the_valid_rows():
+    from pepperjax.shapes._joint import _spread
+
+    X = jnp.arange(3 * 1024, dtype=jnp.float32).reshape(1024, 3)
+    for n_valid in (418, 37):
+        mask = jnp.arange(1024) < n_valid
+        for k in (n_valid, 512):
+            Xs, n = _spread(X, mask, k)
+            rows = np.asarray(Xs[:, 0]).astype(int) // 3
+            assert int(n) == n_valid and np.all(rows < n_valid)
+            np.testing.assert_array_equal(rows, np.arange(k) * n_valid // k)  # k = n: all once

@@ -183,7 +183,9 @@ def _spread(X: Array, mask: Array, k: int) -> tuple[Array, Array]:
     """``k`` valid points evenly spread over the valid rows of ``X`` (repeats if fewer)."""
     n_valid = jnp.sum(mask)
     idx = jnp.nonzero(mask, size=X.shape[0], fill_value=0)[0]
-    pick = jnp.floor(jnp.arange(k) * jnp.maximum(n_valid, 1) / k).astype(idx.dtype)
+    # integer division: a float quotient (XLA multiplies by the reciprocal) lands one row low
+    # whenever ``i n / k`` is a whole number, so k = n_valid did not pick every row once
+    pick = (jnp.arange(k, dtype=idx.dtype) * jnp.maximum(n_valid, 1).astype(idx.dtype)) // k
     return X[idx[pick]], n_valid
 
 

@@ -97,7 +97,7 @@ def joint_laplace(
     H, Jcp, cp, axis, theta = _core(
         X, mask, jnp.asarray(fit.transform.R, dt), jnp.asarray(fit.transform.t, dt),
         jnp.asarray(fit.coords, dt), prior, jnp.asarray(noise_mm, dt), float(loss_scale_mm),
-        jnp.asarray(n_eff, dt), int(n_fit), jnp.asarray(delta_mm, dt),
+        jnp.asarray(n_eff, dt), int(n_fit), float(delta_mm),  # static: cutting_point's float
     )  # fmt: skip
     H = np.asarray(H, float)
     H = 0.5 * (H + H.T)
