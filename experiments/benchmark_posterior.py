@@ -1,6 +1,7 @@
 """Speed of the stem posterior: seconds per fruit and effective samples per second.
 
-``python experiments/benchmark_posterior.py [--fruits 5] [--points 512] [--term CONFIG]``
+``python experiments/benchmark_posterior.py [--fruits 5] [--points 512] [--term CONFIG]
+[--backend jax|emcee|both]``
 
 Fruits are noisy, tilted cones a little different from the model, with a few outliers (the
 posterior's cost depends on the subsample size ``K``, not on where the cloud came from), each
@@ -12,6 +13,8 @@ vectorized log-probability call (32 walkers) and one CPD registration of the sam
 (when :mod:`pepperjax.cpd` is available), with the ratios. ``--term`` (default the shipped
 ``configs/posterior/laplace.yaml``; ``none``: no term) adds that config's rigid discrepancy term,
 as ``pepperjax estimate`` does, so the timing includes the term's regions and P(capture) draws.
+``--backend`` (default ``jax``, the shipped one): the emcee backend(s) timed (``both``: the JAX
+scan and the emcee library on the same fruits, same run; see :class:`pepperjax.posterior.Emcee`).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--points", type=int, default=512)
     default_term = Path(__file__).resolve().parents[1] / "configs" / "posterior" / "laplace.yaml"
     ap.add_argument("--term", default=str(default_term))
+    ap.add_argument("--backend", choices=("jax", "emcee", "both"), default="jax")
     args = ap.parse_args(argv)
 
     from pepperjax.geometry import Transform, rodrigues_to_matrix
@@ -62,7 +66,11 @@ def main(argv=None) -> dict:
         ref = Transform.similarity(np.asarray(R0, np.float32), 1.0, t + rng.normal(0, 3, 3))
         cases.append((X, ref))
     out: dict = {}
-    methods = {"laplace": Laplace(), "emcee": Emcee(n_walkers=24, n_steps=1000, burn=300)}
+    methods = {"laplace": Laplace()}
+    backends = ("jax", "emcee") if args.backend == "both" else (args.backend,)
+    for b in backends:
+        name = "emcee" if b == backends[0] else f"emcee_{b}"
+        methods[name] = Emcee(n_walkers=24, n_steps=1000, burn=300, backend=b)
 
     def timed(method, c, seed=0):
         with warnings.catch_warnings():
@@ -78,7 +86,7 @@ def main(argv=None) -> dict:
         runs = [timed(method, c, seed=i) for i, c in enumerate(cases[1:])]
         secs = np.array([r[0] for r in runs])
         out[name] = dict(first_s=t_first, median_s=float(np.median(secs)), max_s=float(secs.max()))
-        if name == "emcee":
+        if name.startswith("emcee"):
             ess = np.array([r[1].diagnostics.ess for r in runs])
             out[name]["ess"] = float(np.median(ess))
             out[name]["ess_per_s"] = float(np.median(ess / secs))
@@ -116,14 +124,22 @@ def main(argv=None) -> dict:
           f"term: {type(term).__name__} {getattr(term, 'tails', '')}")  # fmt: skip
     print(f"laplace: {lap['median_s']:.2f} s/fruit (max {lap['max_s']:.2f}; first call with "
           f"compile {lap['first_s']:.1f} s)  target <= 0.1 s")  # fmt: skip
-    print(f"emcee:   {mc['median_s']:.2f} s/fruit (max {mc['max_s']:.2f}; first {mc['first_s']:.1f}"
-          f" s)  target <= 5 s; ESS {mc['ess']:.0f}, {mc['ess_per_s']:.0f} effective samples/s, "
-          f"acceptance {mc['acceptance']:.2f}, max tau {mc['max_tau']:.0f} steps")  # fmt: skip
+    for name in [k for k in out if k.startswith("emcee")]:
+        mc = out[name]
+        b = methods[name].backend
+        print(f"{name} ({b}): {mc['median_s']:.2f} s/fruit (max {mc['max_s']:.2f}; first "
+              f"{mc['first_s']:.1f} s)  target <= 5 s; ESS {mc['ess']:.0f}, {mc['ess_per_s']:.0f} "
+              f"effective samples/s, acceptance {mc['acceptance']:.2f}, max tau "
+              f"{mc['max_tau']:.0f} steps")  # fmt: skip
+    mc = out["emcee"]
     print(f"peer: one log-prob call (32 walkers) {out['log_prob_32_walkers_ms']:.2f} ms; "
           f"one rigid CPD fit {out['cpd_rigid_s']:.2f} s")
     if np.isfinite(out["cpd_rigid_s"]):
         print(f"ratios: laplace / CPD = {lap['median_s'] / out['cpd_rigid_s']:.2f}, "
               f"emcee / CPD = {mc['median_s'] / out['cpd_rigid_s']:.1f}")
+        if "emcee_emcee" in out:
+            lib = out["emcee_emcee"]["median_s"]
+            print(f"emcee library / JAX scan = {lib / mc['median_s']:.2f}")
     return out
 
 
