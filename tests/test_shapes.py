@@ -224,6 +224,29 @@ def test_pipeline_fits_the_superellipsoid_after_cpd(tiny_angle_test):
 
 
 
+
+@pytest.mark.slow
+def test_estimate_with_the_superellipsoid_and_its_laplace_posterior(tiny_angle_test):
+    """``model=superellipsoid posterior=laplace`` through the configured run (the study loop of
+    ``pepperjax estimate``): the posterior of the joint fit is ok, finite and positive definite."""
+    from pepperjax.config import compose, run_estimates, to_plain
+
+    cfg = compose("estimate", [f"dataset.path={tiny_angle_test}", "dataset.limit=1",
+                               "model=superellipsoid", "cpd.method=rigid", "posterior=laplace",
+                               "progress=false"])  # fmt: skip
+    rows = run_estimates(to_plain(cfg)).rows
+    assert len(rows) == 1
+    r = rows.iloc[0]
+    assert r["status"] == "ok" and r["posterior_status"] == "ok"
+    C = np.array([[r[f"cp_cov_{i}{j}" if i <= j else f"cp_cov_{j}{i}"] for j in "xyz"]
+                  for i in "xyz"], float)  # fmt: skip
+    assert np.all(np.isfinite(C))
+    np.testing.assert_allclose(C, C.T)
+    assert np.linalg.eigvalsh(C).min() > 0
+    # the 12 parameters' posterior is proper: the cutting point's sds are a few mm, not huge
+    assert 0.1 < np.sqrt(np.diag(C)).max() < 30.0
+    assert 0.0 <= r["p_capture"] <= 1.0
+
 # --- the Laplace posterior of the joint fit ---------------------------------------------------
 
 
