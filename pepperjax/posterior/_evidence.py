@@ -39,9 +39,11 @@ Features (:data:`FEATURES`, in this order)
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 from scipy.spatial import cKDTree
@@ -68,6 +70,24 @@ FEATURES = (
 
 _NEAR_MM = 6.0
 _EXPLAINED_MM = 10.0
+
+# compiled once: eager JAX dispatches op by op (a few ms per fruit)
+_unpack = eqx.filter_jit(unpack)
+
+
+@eqx.filter_jit
+def _surface_distance(r_bottom, r_top, length, points):
+    return TruncatedCone(r_bottom, r_top, length).surface_distance(points)
+
+
+@functools.lru_cache(maxsize=8)
+def _typical_front(taper: float, r_top: float, length: float) -> np.ndarray:
+    """Front-half grid points (F, mm) of a population-sized fruit (the prior's medians)."""
+    typical = TruncatedCone(taper * r_top, r_top, length)
+    grid, gmask = typical.grid(16)
+    front = np.asarray(grid, float)[np.asarray(gmask)]
+    front.setflags(write=False)
+    return front
 
 
 class FitContext(NamedTuple):
@@ -104,9 +124,9 @@ def evidence_features(
         The pipeline's counts and flags (default: nothing removed, no flags).
     """
     ctx = FitContext() if context is None else context
-    p = unpack(jnp.asarray(theta, problem.t0.dtype), problem)
+    p = _unpack(jnp.asarray(theta, problem.t0.dtype), problem)
     R, t = np.asarray(p.R, float), np.asarray(p.t, float)
-    rb, rt, length = float(p.r_bottom), float(p.r_top), float(p.length)
+    length = float(p.length)
     pts = np.asarray(points, float)
     local = (pts - t) @ R
     # extent along the axis
@@ -115,18 +135,16 @@ def evidence_features(
     extent = float(np.quantile(z, 0.98) - np.quantile(z, 0.02)) / pr.length_median
     # a population-sized fruit's front half at the fitted pose, seen from the cloud (the fitted
     # dimensions would shrink to what is visible)
-    typical = TruncatedCone(pr.taper_median * pr.r_top_median, pr.r_top_median, pr.length_median)
-    grid, gmask = typical.grid(16)
-    front = np.asarray(grid, float)[np.asarray(gmask)]
+    front = _typical_front(float(pr.taper_median), float(pr.r_top_median), float(pr.length_median))
     dist, _ = cKDTree(local).query(front, k=1)
     visible = float(np.mean(dist < _NEAR_MM))
-    cone = TruncatedCone(rb, rt, length)
     # the cloud, seen from the model (the full cone: mirrored points, as the likelihood), on the
     # fixed-size subsample (one compiled distance for every fruit)
     sub = (np.asarray(problem.points, float) - t) @ R
     sub[:, 0] = -np.abs(sub[:, 0])
     keep = np.asarray(problem.mask)
-    d = np.asarray(cone.surface_distance(jnp.asarray(sub, problem.t0.dtype)), float)[keep]
+    d = np.asarray(_surface_distance(p.r_bottom, p.r_top, p.length,
+                                     jnp.asarray(sub, problem.t0.dtype)), float)[keep]  # fmt: skip
     explained = float(np.mean(d < _EXPLAINED_MM))
     shift = float(np.linalg.norm(np.asarray(cp, float) - np.asarray(point_estimate, float)))
     trace = float(np.trace(np.asarray(cp_cov, float)))

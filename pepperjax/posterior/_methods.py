@@ -7,9 +7,11 @@ Like optimistix's solvers, the method is a small frozen object carrying its own 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from typing import Literal
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Float
@@ -112,12 +114,21 @@ def _check_reference(reference: Transform | None) -> None:
         )
 
 
+@functools.lru_cache(maxsize=1)
+def _compiled_cutting_point():
+    from ..stem import cutting_point
+
+    return eqx.filter_jit(cutting_point)
+
+
+def _cutting_point(reference, model, delta):
+    return _compiled_cutting_point()(reference, model, delta)
+
+
 def _robot_cutting_point(reference: Transform | None, model: TruncatedCone, delta: float):
     if reference is None:
         return None
-    from ..stem import cutting_point
-
-    return np.asarray(cutting_point(reference, model, delta), dtype=float)
+    return np.asarray(_cutting_point(reference, model, float(delta)), dtype=float)
 
 
 def _terms(discrepancy: Discrepancy | ScaleModel, features: np.ndarray):
