@@ -7,8 +7,8 @@ defaults:
 task: study             # study: Table 3-1, greenhouse, timing | fit: the rig fit (rig_fit.md) | cpd: ICP vs CPD variants
 
 lab:
-  seed: 1                # the datasets' seed (the pipeline was developed on seed 0)
-  repeats: 10            # tables per rig, one scan per setting each (as the thesis's one table)
+  seed: 4                # the datasets' seed: docs/prototype1.md's evaluation (development: seed 0; earlier rigs: 1-3)
+  repeats: 12            # tables per rig, one scan per setting each (as the thesis's one table)
   rigs: [ideal, thesis]  # pepperjax.sim.prototype1.RIGS
   registrations: [icp]   # icp: the thesis's SVD fit with closest-point pairs; cpd: CPD rigid
   angles_deg: [90, 75, 60]

@@ -6,8 +6,8 @@ defaults:
 cpd:
   method: both
 prototype1:            # scenario=prototype1: pepperjax.prototype1_study.StudySettings
-  seed: 1              # the datasets' seed (the pipeline was developed on seed 0)
-  repeats: 10          # tables per rig, one scan per setting each (as the thesis's one table)
+  seed: 4              # the datasets' seed: docs/prototype1.md's evaluation (development: seed 0; earlier rigs: 1-3)
+  repeats: 12          # tables per rig, one scan per setting each (as the thesis's one table)
   rigs: [ideal, thesis]
   registrations: [icp] # icp: the thesis's SVD fit with closest-point pairs | cpd: CPD rigid
   tolerance_deg: 2.0

@@ -61,7 +61,8 @@ __all__ = [
 class StudySettings:
     """What the study runs (see the module doc).
 
-    ``seed``: the datasets' seed (the pipeline was developed on seed 0; report others);
+    ``seed``: the datasets' seed (the pipeline was developed on seed 0, earlier rigs were
+    judged on 1-3; 4 is docs/prototype1.md's evaluation of the fitted ``thesis`` rig);
     ``repeats``: tables per rig (one scan per setting each); ``rigs``: profiles of
     :data:`pepperjax.sim.prototype1.RIGS`; ``registrations``: ``icp`` (the thesis's SVD fit with
     closest-point pairs) and/or ``cpd`` (CPD rigid); ``n_greenhouse``: two-fruit scenes per
@@ -73,8 +74,8 @@ class StudySettings:
     ``cpd`` (:func:`cpd_study`: ICP and CPD rigid variants on the same lab clusters).
     """
 
-    seed: int = 1
-    repeats: int = 10
+    seed: int = 4
+    repeats: int = 12
     rigs: tuple[str, ...] = ("ideal", "thesis")
     registrations: tuple[str, ...] = ("icp",)
     angles_deg: tuple[float, ...] = (90.0, 75.0, 60.0)

@@ -386,8 +386,8 @@ class MonorailConf:
 class LabConf:
     """The simulated lab test: seed, tables per rig, rig profiles, registrations, greenhouse."""
 
-    seed: int = 1
-    repeats: int = 10
+    seed: int = 4
+    repeats: int = 12
     rigs: list[str] = field(default_factory=lambda: ["ideal", "thesis"])
     registrations: list[str] = field(default_factory=lambda: ["icp"])
     angles_deg: list[float] = field(default_factory=lambda: [90.0, 75.0, 60.0])
