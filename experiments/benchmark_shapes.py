@@ -2,7 +2,11 @@
 (rigid CPD of its prior-mean shape + the shape-and-pose fit), measured in one run on the same
 prepared measurements, interleaved, compile excluded (one warm-up call of each first).
 
-    .venv/bin/python experiments/benchmark_shapes.py [seed] [n_fruits] [n_measurements]
+    .venv/bin/python experiments/benchmark_shapes.py [seed] [n_fruits] [n_measurements] \
+        [dataset] [override ...]
+
+``dataset`` (default ``angle_test``) and further config overrides (e.g.
+``dataset.type_weights=[1,1,0,0]``) select the set as ``pepperjax estimate`` reads it.
 
 Prints the pipeline's own stage timings (wall, compilation excluded): registration (CPD + shape
 fit + stem) and the whole measurement, medians per model and their ratios against the cone
@@ -21,10 +25,11 @@ from pepperjax.models import TruncatedCone
 from pepperjax.shapes import superellipsoid_model
 
 
-def main(seed: int = 5, n_fruits: int = 3, n_meas: int = 30) -> None:
-    # what `pepperjax estimate dataset=angle_test rig=ideal dataset.seed=S dataset.n_fruits=N` reads
-    ds = configured_dataset(["dataset=angle_test", "rig=ideal", f"dataset.seed={seed}",
-                             f"dataset.n_fruits={n_fruits}"])  # fmt: skip
+def main(seed: int = 5, n_fruits: int = 3, n_meas: int = 30, dataset: str = "angle_test",
+         *overrides: str) -> None:
+    # what `pepperjax estimate dataset=D rig=ideal dataset.seed=S dataset.n_fruits=N ...` reads
+    ds = configured_dataset([f"dataset={dataset}", "rig=ideal", f"dataset.seed={seed}",
+                             f"dataset.n_fruits={n_fruits}", *overrides])  # fmt: skip
     ids = list(ds.ids)[:: max(1, len(ds.ids) // n_meas)][:n_meas]
     cases = {
         "cone rigid": (TruncatedCone(), "rigid"),
@@ -46,7 +51,9 @@ def main(seed: int = 5, n_fruits: int = 3, n_meas: int = 30) -> None:
             reg[k].append(sum(t.get(s, 0.0) for s in ("cpd", "shape", "stem")))
             total[k].append(sum(v for s, v in t.items() if s != "compile"))
     b_reg, b_tot = np.median(reg["cone rigid"]), np.median(total["cone rigid"])
-    print(f"{len(ms)} measurements (angle test seed {seed}, rig=ideal, grid 50), wall medians")
+    extra = " ".join(overrides)
+    print(f"{len(ms)} measurements ({dataset} seed {seed} {extra}, rig=ideal, grid 50), "
+          "wall medians")
     print("| model | registration [s] | per measurement [s] | registration / cone rigid |"
           " per measurement / cone rigid |")
     print("|---|---|---|---|---|")
@@ -56,5 +63,5 @@ def main(seed: int = 5, n_fruits: int = 3, n_meas: int = 30) -> None:
 
 
 if __name__ == "__main__":
-    args = [int(a) for a in sys.argv[1:]]
-    main(*args)
+    args = sys.argv[1:]
+    main(*(int(a) for a in args[:3]), *args[3:])
