@@ -28,6 +28,7 @@ method:
   n_steps: 1000
   burn: 300
   init: map
+  backend: jax  # emcee's stretch move as one compiled lax.scan; "emcee": the library (same chain)
 rig: ideal
 capture_radius_mm: 15.0
 threshold: 0.9
