@@ -5,10 +5,10 @@
 # rig=thesis use posterior=laplace_thesis, fitted earlier with t tails). The discrepancy and
 # the touch-check rule (per CPD method) were fitted on training greenhouse scenes (seeds 101, 102;
 # 55 and 60 targets, 108 fitted rows per CPD method) and checked on held-out ones (seeds 201,
-# 202; 50 and 38 targets, 88 fitted fruits per CPD method; docs/figures/posterior_coverage.md) by
-#   pepperjax simulate greenhouse out_dir=D/gh-101 seed=101 n_fruits=55   (102: 60, 201: 50, 202: 38)
+# 202, 203; 50, 38 and 60 targets, 144 fitted fruits per CPD method; docs/figures/posterior_coverage.md) by
+#   pepperjax simulate greenhouse out_dir=D/gh-101 seed=101 n_fruits=55   (102: 60, 201: 50, 202: 38, 203: 60)
 #   pepperjax calibration 'calibration.train.paths=[D/gh-101,D/gh-102]' \
-#     'calibration.test.paths=[D/gh-201,D/gh-202]' calibration.n_emcee=0
+#     'calibration.test.paths=[D/gh-201,D/gh-202,D/gh-203]' calibration.n_emcee=0
 # (its terms.yaml, copied here; calibration.n_groups=3, calibration.tails=mixture as in
 # configs/calibration.yaml); rerun that command to refit. (The scenes are seeded per fruit index,
 # so the first k fruits of a larger run are the n_fruits=k dataset.)
