@@ -53,6 +53,7 @@ __all__ = [
     "estimate",
     "estimate_batch",
     "prepare",
+    "registered_centroid",
 ]
 
 @dataclass(frozen=True)
@@ -228,6 +229,19 @@ class _Clock:
         self.t, self.c = now, c
 
 
+def registered_centroid(measurement: Any) -> np.ndarray | None:
+    """The registered target's centroid (x, y; px of the measurement's image) as the target
+    search logged it: ``metadata["target_centroid_px"]`` (``pepperjax acquire``) or
+    ``metadata["centroid_px"]`` (the simulator); None if neither is there. An acquisition
+    record, not ground truth."""
+    md = getattr(measurement, "metadata", None) or {}
+    for key in ("target_centroid_px", "centroid_px"):
+        v = md.get(key)
+        if v is not None and np.shape(v) == (2,):
+            return np.asarray(v, float)
+    return None
+
+
 def prepare(measurement: Any, cfg: PipelineConfig, method: str | None = None) -> _Prepared:
     """Run stages 1-5 (vision, cloud, clustering, gridding) of one measurement."""
     method = method or cfg.cpd.method
@@ -236,7 +250,9 @@ def prepare(measurement: Any, cfg: PipelineConfig, method: str | None = None) ->
     m = measurement
     try:
         params = cfg.vision if cfg.vision is not None else vision.VisionParams()
-        target = vision.select_target(m.image, m.camera, params)
+        target = vision.select_target(
+            m.image, m.camera, params, registered_px=registered_centroid(m)
+        )
         clock.lap("vision")
         if target is None:
             est.status, est.reason = Status.NO_TARGET, "no fruit segment near the centre row"

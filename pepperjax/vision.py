@@ -99,6 +99,18 @@ class VisionParams:
         Hotspot filling method (see :func:`fill_hotspots`). ``"biharmonic"``.
     inpaint_radius : float
         Neighbourhood radius (px at 1280 wide) of the OpenCV inpainting methods. 5.
+    centre_row_px : float or None
+        The row (px at 720 high) a target is registered at, and so the row :func:`select_target`
+        picks the segment nearest to: the acquisition's setting, not a measured value. None: the
+        camera's principal point row ``cc_y``. The thesis's code used 360 (Appendix A
+        ``cam_center``; its calibrated ``cc_y`` was 294).
+    target : {"centre_row", "registered"}
+        How :func:`select_target` picks the target among the segments: the one whose centroid row
+        is nearest the centre row (``"centre_row"``, the default), or the one whose centroid is
+        nearest the registered target's centroid when the caller passes it (``"registered"``:
+        the target search's own record, e.g. a log's ``target_centroid_px``; without one, the
+        centre row). Several fruits at about the registration row make the first pick the wrong
+        one.
     reference_size : (int, int)
         ``(width, height)`` the pixel constants refer to. ``(1280, 720)``.
     """
@@ -117,6 +129,8 @@ class VisionParams:
     height_window_mm: float = 21.0
     inpaint: str = "biharmonic"
     inpaint_radius: float = 5.0
+    centre_row_px: float | None = None
+    target: str = "centre_row"
     reference_size: tuple[int, int] = REFERENCE_SIZE
 
     def __post_init__(self):
@@ -134,6 +148,14 @@ class VisionParams:
             v = getattr(self, name)
             if not np.isfinite(v) or v < 0:
                 raise InputError(name, v, "must be a finite non-negative number")
+        if self.centre_row_px is not None and not (
+            np.isfinite(self.centre_row_px) and 0 <= self.centre_row_px <= self.reference_size[1]
+        ):
+            raise InputError(
+                "centre_row_px", self.centre_row_px, "must be None or a row of the 720-row image"
+            )
+        if self.target not in ("centre_row", "registered"):
+            raise InputError("target", self.target, "must be 'centre_row' or 'registered'")
         if self.inpaint not in ("ns", "telea", "biharmonic"):
             raise InputError("inpaint", self.inpaint, "must be 'ns', 'telea' or 'biharmonic'")
         w, h = self.reference_size
@@ -425,9 +447,18 @@ def detect(rgb: ArrayLike, params: VisionParams | None = None) -> list[Target]:
 # Prototype II search
 
 
-def _centre_row(camera: Any, centre_row: float | None) -> float:
+def _centre_row(
+    camera: Any,
+    centre_row: float | None,
+    params: VisionParams | None = None,
+    height_px: int | None = None,
+) -> float:
+    """``centre_row`` if given, else ``params.centre_row_px`` scaled to ``height_px`` rows, else
+    the camera's ``cc_y`` (all 0-based rows of the image at hand)."""
     if centre_row is not None:
         return float(centre_row)
+    if params is not None and params.centre_row_px is not None and height_px is not None:
+        return float(params.centre_row_px) * height_px / params.reference_size[1]
     cc = getattr(camera, "cc", None)
     if cc is None:
         raise InputError("camera", camera, "must have a principal point cc (or pass centre_row)")
@@ -440,16 +471,25 @@ def select_target(
     params: VisionParams | None = None,
     *,
     centre_row: float | None = None,
+    registered_px: np.ndarray | Sequence[float] | None = None,
 ) -> Target | None:
-    """The detected segment whose centroid row is nearest the camera's centre row, or None.
+    """The detected segment whose centroid row is nearest the centre row, or None.
 
-    Used when a measurement carries only its registration frame. ``centre_row`` overrides the
-    camera's ``cc[1]`` (0-based).
+    Used when a measurement carries only its registration frame. The centre row (0-based) is
+    ``centre_row`` if given, else ``params.centre_row_px`` (the registration row, scaled to this
+    image), else the camera's ``cc[1]``. With ``params.target == "registered"`` and the
+    registered target's centroid ``registered_px`` (x, y; px of this image), the segment whose
+    centroid is nearest it instead.
     """
-    c = _centre_row(camera, centre_row)
+    p = _params(params)
+    c = _centre_row(camera, centre_row, p, int(np.shape(rgb)[0]))
     targets = detect(rgb, params)
     if not targets:
         return None
+    if p.target == "registered" and registered_px is not None:
+        r = np.asarray(registered_px, float).reshape(2)
+        if np.all(np.isfinite(r)):
+            return min(targets, key=lambda t: float(np.hypot(*(np.asarray(t.centroid) - r))))
     return min(targets, key=lambda t: abs(t.centroid[1] - c))
 
 
@@ -470,9 +510,10 @@ def register_targets(
     frames : sequence of (slider_height_mm, rgb)
         The search images in acquisition order (one every 10 mm of slider travel).
     camera : Camera
-        Its principal point row ``cc[1]`` (0-based) is the centre row. The thesis's code used
-        the image's middle row (360) although its calibration gave ``cc_y`` = 294 (0-based); pass
-        ``centre_row`` to reproduce that.
+        Its principal point row ``cc[1]`` (0-based) is the centre row unless
+        ``params.centre_row_px`` or ``centre_row`` says otherwise. The thesis's code used the
+        image's middle row (360) although its calibration gave ``cc_y`` = 294 (0-based); set
+        ``VisionParams(centre_row_px=360)`` or pass ``centre_row`` to reproduce that.
     params : VisionParams, optional
         Recognition constants and the search tolerances.
     row_tolerance_px, column_tolerance_px, height_window_mm : float, optional
@@ -497,7 +538,10 @@ def register_targets(
     if isinstance(frames, str | bytes) or not isinstance(frames, Sequence):
         raise InputError("frames", frames, "must be a sequence of (slider_height_mm, rgb) pairs")
     params = _params(params)
-    c = _centre_row(camera, centre_row)
+    first = frames[0] if len(frames) else None
+    h0 = (int(np.shape(first[1])[0]) if isinstance(first, Sequence) and len(first) == 2
+          else None)  # fmt: skip
+    c = _centre_row(camera, centre_row, params, h0)
     registered: list[RegisteredTarget] = []
     window = params.height_window_mm if height_window_mm is None else float(height_window_mm)
     for i, frame in enumerate(frames):

@@ -214,3 +214,28 @@ def test_posterior_method_as_a_target_node():
     with pytest.raises(ConfigError, match=r"posterior\.method\.n_steps"):  # the strategy's check
         posterior_settings({**section, "method": {**node, "n_steps": 50}})
     assert posterior_settings(None) is None
+
+
+def test_estimator_selects_the_target_at_the_rigs_registration_row():
+    # rig=thesis registers targets at the code's row 360 (not cc_y): the estimator shares that
+    # nominal setting; an explicit vision.centre_row_px wins; the ideal rig keeps cc_y
+    assert pipeline_config(to_plain(_compose("estimate"))).vision.centre_row_px is None
+    thesis = pipeline_config(to_plain(_compose("estimate", ["rig=thesis"])))
+    assert thesis.vision.centre_row_px == 360.0 and thesis.vision.target == "centre_row"
+    own = ["rig=thesis", "vision.centre_row_px=300", "vision.target=registered"]
+    v = pipeline_config(to_plain(_compose("estimate", own))).vision
+    assert (v.centre_row_px, v.target) == (300.0, "registered")
+    with pytest.raises(ConfigError, match=r"vision\.target"):
+        pipeline_config(to_plain(_compose("estimate", ["vision.target=nearest"])))
+
+
+def test_registered_centroid_reads_the_acquisitions_record():
+    from types import SimpleNamespace
+
+    from pepperjax.pipeline import registered_centroid
+
+    assert registered_centroid(SimpleNamespace(metadata={})) is None
+    rig = SimpleNamespace(metadata={"target_centroid_px": [10, 20], "centroid_px": [1, 2]})
+    assert registered_centroid(rig).tolist() == [10.0, 20.0]
+    assert registered_centroid(SimpleNamespace(metadata={"centroid_px": [1, 2]})).tolist() == [1, 2]
+    assert registered_centroid(SimpleNamespace(metadata={"centroid_px": [1]})) is None

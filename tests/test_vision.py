@@ -226,3 +226,28 @@ def test_select_target_nearest_centre_row(camera):
     assert t is not None and t.mask[masks[1]].mean() > 0.95
     dark = np.full((H, W, 3), 5, np.uint8)
     assert vision.select_target(dark, camera) is None
+
+
+def test_select_target_by_registration_row_or_registered_centroid(camera):
+    # two fruits near the registration band: the row rule picks the one nearest the configured
+    # row, the registered rule the one nearest the centroid the target search logged
+    c = float(camera.cc[1])
+    img, masks = draw([(80, round(c) + 4, 18, 26), (230, round(c) + 16, 18, 26)])
+    assert vision.select_target(img, camera).mask[masks[0]].mean() > 0.95
+    row = (c + 16) * vision.REFERENCE_SIZE[1] / H  # the second fruit's row, at 720 rows
+    t = vision.select_target(img, camera, vision.VisionParams(centre_row_px=row))
+    assert t.mask[masks[1]].mean() > 0.95
+    reg = vision.VisionParams(target="registered")
+    t = vision.select_target(img, camera, reg, registered_px=(232.0, c + 14))
+    assert t.mask[masks[1]].mean() > 0.95
+    # without a record (or a non-finite one) the registered rule falls back to the row
+    assert vision.select_target(img, camera, reg).mask[masks[0]].mean() > 0.95
+    t = vision.select_target(img, camera, reg, registered_px=(np.nan, 0.0))
+    assert t.mask[masks[0]].mean() > 0.95
+    # the default rule ignores a record
+    t = vision.select_target(img, camera, registered_px=(232.0, c + 14))
+    assert t.mask[masks[0]].mean() > 0.95
+    with pytest.raises(InputError, match="target"):
+        vision.VisionParams(target="nearest")
+    with pytest.raises(InputError, match="centre_row_px"):
+        vision.VisionParams(centre_row_px=-5.0)

@@ -10,6 +10,7 @@ are checked here, each with a :class:`pepperjax.ConfigError` naming the key. ``_
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -219,7 +220,7 @@ def pipeline_config(cfg: Mapping[str, Any], method: str | None = None) -> Pipeli
     if not cpd.w < 1.0:
         raise ConfigError("cpd.w", cpd.w, "must be in [0, 1)")
     return PipelineConfig(
-        vision=vision_params(_get(cfg, "vision", "", None)),
+        vision=_with_registration_row(vision_params(_get(cfg, "vision", "", None)), cfg),
         cloud=cloud,
         cpd=cpd,
         model=model,
@@ -227,6 +228,19 @@ def pipeline_config(cfg: Mapping[str, Any], method: str | None = None) -> Pipeli
         delta_mm=_num("model", "delta", _get(m, "delta", "model"), float),
         seed=_num("", "seed", _get(cfg, "seed", "", 0), int),
     )
+
+
+def _with_registration_row(params: Any, cfg: Mapping[str, Any]) -> Any:
+    """``vision.centre_row_px`` unset: the rig profile's nominal registration row (a setting of
+    the acquisition's code that the estimator shares, like the nominal extrinsics; rig=thesis:
+    360), else unchanged (the camera's ``cc_y``)."""
+    rig = cfg.get("rig") if isinstance(cfg, Mapping) else None
+    if params.centre_row_px is not None or not rig:
+        return params
+    from ..sim import profiles
+
+    row = profiles.from_config(dict(rig)).registration_row_px
+    return params if row is None else dataclasses.replace(params, centre_row_px=float(row))
 
 
 def _launch_dir() -> Path:
