@@ -1,7 +1,12 @@
-"""The twin's faster ray-casting path gives bit-identical hits: coherent sorting into blocks and
-un-sorting as one compiled call each versus the same steps done op by op (the previous code).
-Programs of other block or chunk shapes may round differently (measured: ~1 ulp of ``t`` on ~1 %
-of the rays), so the comparison is at equal shapes, as the twin runs them."""
+"""The twin's faster paths give bit-identical outputs.
+
+* Ray casting: only the rays that may enter a bound are marched, packed into fixed blocks in
+  Morton order; the previous code sorted all rays into blocks of 65536 and un-sorted them, each
+  as one compiled call. Both are compared here at the same chunk shape (programs of other chunk
+  shapes may round differently: measured ~1 ulp of ``t`` on ~1 % of the rays), against the old
+  steps done op by op in NumPy around the same compiled marcher.
+* ``metadata.yaml``: libyaml's emitter writes the same text as ``yaml.safe_dump``.
+"""
 
 from __future__ import annotations
 
@@ -33,9 +38,9 @@ def _same(a, b):
         assert np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True)
 
 
-def _op_by_op(scene, o, d, blk, chunk):
-    """The sorted-block path step by step in NumPy around the same compiled marcher."""
-    args = (jnp.float32(1500.0), 96, 0.01, (2, 4, 2))
+def _op_by_op(scene, o, d, blk, chunk, max_dist=1500.0):
+    """The previous sorted-block path step by step in NumPy around the same compiled marcher."""
+    args = (jnp.float32(max_dist), 96, 0.01, (2, 4, 2))
     perm = np.asarray(world._coherent_order(jnp.asarray(o), jnp.asarray(d)))
     os_, ds = o[perm], d[perm]
     n = len(o)
@@ -48,8 +53,52 @@ def _op_by_op(scene, o, d, blk, chunk):
     return Hit(*(np.concatenate([np.asarray(p[k]) for p in parts])[:n][inv] for k in range(5)))
 
 
-def test_sorted_blocks_identical_to_op_by_op(scene_and_rays):
+def test_packed_rays_identical_to_sorted_blocks(scene_and_rays):
     scene, o, d = scene_and_rays
     ref = _op_by_op(scene, o, d, 1024, 256)
     assert int(np.asarray(ref.hit).sum()) > 300
     _same(ref, scene.raycast(o, d, block=1024, chunk=256))
+
+
+def test_camera_frame_identical_to_the_previous_blocks():
+    """A camera frame (most rays miss every bound) and a ray fan from behind the scene: the
+    packed cast at the default block equals the previous default (blocks of 65536, chunk 512)."""
+    from pepperjax.camera import Camera
+    from pepperjax.sim import camera as sim_camera
+    from pepperjax.sim.scenes import DEFAULT_CAMERA_FROM_LIDAR
+
+    fruit = Fruit(length=80.0, r_tip=15.0, r_top=20.0).with_pose(np.eye(3), np.array([400.0, 0, 0]))
+    leaf = Leaf(np.array([360.0, 25.0, 50.0]), np.eye(3)[:, [1, 2, 0]], 35.0, 25.0)
+    scene = Scene.build([fruit], [leaf], [Capsule([420, 0, 80], [420, 0, 400], 4.0)])
+    cam = Camera.thesis().scaled(0.1)
+    rays_c, _ = sim_camera.camera_rays(cam)
+    R_mc, o = sim_camera.camera_pose(-25.0, DEFAULT_CAMERA_FROM_LIDAR)
+    d = np.asarray(rays_c @ R_mc.T, np.float32)
+    o = np.broadcast_to(np.asarray(o, np.float32), d.shape).copy()
+    ref = _op_by_op(scene, o, d, 65536, 512, max_dist=3000.0)
+    n_hit = int(np.asarray(ref.hit).sum())
+    assert 200 < n_hit < len(d) // 2
+    _same(ref, scene.raycast(o, d, max_dist_mm=3000.0))
+    assert set(np.asarray(ref.kind)[np.asarray(ref.hit)].tolist()) >= {1, 2, 3}
+
+
+def test_bag_metadata_yaml_identical_to_safe_dump():
+    import yaml
+
+    from pepperjax.io import _bag
+
+    if not hasattr(yaml, "CSafeDumper"):
+        pytest.skip("PyYAML without libyaml: the pure-Python emitter is used")
+    rng = np.random.default_rng(1)
+    files = []
+    for i in range(60):
+        start = int(1_700_000_000_000_000_000 + i * 60_000_000_000 + rng.integers(1e9))
+        n_img = int(rng.integers(9))
+        topics = {"/camera/image/compressed": ["sensor_msgs/msg/CompressedImage", n_img],
+                  "/scan": ["sensor_msgs/msg/LaserScan", 51], "/tf": ["tf2_msgs/msg/TFMessage", 60],
+                  "/a/very/long/topic/name/" + "x" * 90: ["", 0]}  # fmt: skip
+        files.append((f"at-f{i:02d}-am15-bp30.mcap", dict(start_ns=start, end_ns=start + int(6e9),
+                      message_count=200 + i, topics=topics)))  # fmt: skip
+    data = _bag.bag_metadata(files)
+    fast = yaml.dump(data, Dumper=_bag._DUMPER, sort_keys=False)
+    assert fast == yaml.safe_dump(data, sort_keys=False)

@@ -24,6 +24,9 @@ BAG_METADATA = "metadata.yaml"
 """File name of the rosbag2 metadata in a dataset folder."""
 
 _VERSION = 5
+# libyaml's emitter when present: the same text as yaml.safe_dump (tests/test_bag.py checks it),
+# ~5x faster, and the file is rebuilt after every measurement of a dataset
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
 
 def file_summary(path: str | os.PathLike) -> dict[str, Any]:
@@ -152,5 +155,5 @@ def write_bag_metadata(
             except DataError:
                 continue
     out = root / BAG_METADATA
-    _write_atomic(out, yaml.safe_dump(bag_metadata(files), sort_keys=False))
+    _write_atomic(out, yaml.dump(bag_metadata(files), Dumper=_DUMPER, sort_keys=False))
     return out

@@ -13,15 +13,19 @@ Ray casting (:meth:`Scene.raycast`) is sphere tracing on Lipschitz-bounded SDFs:
   exit, past ``max_dist_mm`` or after ``max_steps``; within 1 mm of a surface it takes secant
   steps on its last two samples (clamped to ``4 |sdf| + 0.5`` mm), and two final Newton steps
   along the ray make ``t`` exact to ~``eps`` even on grazing rays;
-* rays are processed in chunks (``lax.map``); a chunk stops as soon as all its rays are done, so
-  rays that miss every bound cost one ray/ellipsoid test.
+* rays are processed in chunks (``lax.map``); a chunk stops as soon as all its rays are done;
+* only the rays that can enter a bound within range are marched (a conservative test against
+  the bounds inflated by 0.1 % + 0.5 mm), in coherent order (a Morton curve), packed into fixed
+  blocks; every other ray gets the no-hit values, which is what marching it gives. A ray's
+  result does not depend on the other rays of its chunk or on the number of chunks per call
+  (the compiled chunk is the same), so the packing changes no bit of the hits
+  (``tests/test_twin_speed.py``).
 
 Under jit, shapes are static; the same code runs on a GPU.
 """
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -252,7 +256,7 @@ class Scene(eqx.Module):
         eps: float = 0.01,
         n_candidates: tuple[int, int, int] = (2, 4, 2),
         chunk: int = 512,
-        block: int = 65536,
+        block: int = 8192,
     ) -> Hit:
         """First intersection of each ray with the scene (sphere tracing).
 
@@ -271,7 +275,7 @@ class Scene(eqx.Module):
         chunk : int
             Rays per chunk; a chunk ends when all its rays are done.
         block : int
-            Rays per compiled call (padded); 0 for one call of exactly R rays.
+            Marched rays per compiled call (padded); 0 for one call of all R rays, unsorted.
 
         Returns
         -------
@@ -296,16 +300,37 @@ class Scene(eqx.Module):
         # max_dist is traced (one program for the camera's and the scanner's ranges)
         max_dist = jnp.asarray(max_dist_mm, _F32)
         args = (max_dist, int(max_steps), float(eps), tuple(int(c) for c in n_candidates))
-        # fixed-size blocks: one compiled program serves every ray count (camera, scanner)
-        blk = -(-int(block) // chunk) * chunk
         if n <= chunk or block <= 0:
             return _raycast(self, o, d, *args, chunk)
-        # coherent chunks: rays sorted along a Morton curve of a point 500 mm down each ray, so
-        # a chunk's rays pass the same objects and chunks that miss everything end at once.
-        # Sorting, padding and un-sorting are one compiled call each (exact data movement).
-        ob, db, perm = _sorted_blocks(o, d, blk)
-        parts = [_raycast(self, ob[i], db[i], *args, chunk) for i in range(ob.shape[0])]
-        return _unsorted(parts, perm)
+        # Only the rays that may enter a bound within range are marched; the others get the
+        # no-hit values (exactly what marching them returns). They are marched in coherent order
+        # (a Morton curve of a point 500 mm down each ray: a chunk's rays pass the same objects
+        # and end together), packed into fixed-size blocks (one compiled program serves every
+        # ray count); a ray's hit is the same bits whatever its chunk companions.
+        idx = np.flatnonzero(np.asarray(_maybe_active(self, o, d, max_dist)))
+        t_all = np.full(n, np.inf, np.float32)
+        hit_all = np.zeros(n, bool)
+        kind_all = np.zeros(n, np.int32)
+        index_all = np.full(n, -1, np.int32)
+        normal_all = np.zeros((n, 3), np.float32)
+        if idx.size:
+            o_np, d_np = np.asarray(o), np.asarray(d)
+            code = np.asarray(_morton_code(o, d))  # all rays: one compiled shape per ray count
+            idx = idx[np.argsort(code[idx], kind="stable")]
+            blk = -(-int(block) // chunk) * chunk
+            for s in range(0, idx.size, blk):
+                sel = idx[s : s + blk]
+                m = sel.size
+                ob = np.concatenate([o_np[sel], np.full((blk - m, 3), 1e7, np.float32)])
+                pad_d = np.tile(np.float32([[0.0, 0.0, 1.0]]), (blk - m, 1))
+                db = np.concatenate([d_np[sel], pad_d])
+                h = _raycast(self, jnp.asarray(ob), jnp.asarray(db), *args, chunk)
+                t_all[sel] = np.asarray(h.t)[:m]
+                hit_all[sel] = np.asarray(h.hit)[:m]
+                kind_all[sel] = np.asarray(h.kind)[:m]
+                index_all[sel] = np.asarray(h.index)[:m]
+                normal_all[sel] = np.asarray(h.normal)[:m]
+        return Hit(*(jnp.asarray(x) for x in (t_all, hit_all, kind_all, index_all, normal_all)))
 
     def only(
         self, fruits: Sequence[int] = (), leaves: Sequence[int] = (), stems: Sequence[int] = ()
@@ -343,33 +368,43 @@ def _spread_bits(v: Array) -> Array:
 
 
 @jax.jit
-def _coherent_order(o: Array, d: Array) -> Array:
-    """Ray order along a 3D Morton curve of ``o + 500 d``."""
+def _morton_code(o: Array, d: Array) -> Array:
+    """3D Morton code of ``o + 500 d`` on a 1024^3 grid over the rays' bounding box."""
     q = o + 500.0 * d / jnp.linalg.norm(d, axis=1, keepdims=True)
     lo, hi = q.min(axis=0), q.max(axis=0)
     g = jnp.clip((q - lo) / jnp.maximum(hi - lo, 1e-6) * 1023.0, 0, 1023).astype(jnp.uint32)
-    code = _spread_bits(g[:, 0]) | (_spread_bits(g[:, 1]) << 1) | (_spread_bits(g[:, 2]) << 2)
-    return jnp.argsort(code)
-
-
-@functools.partial(jax.jit, static_argnums=2)
-def _sorted_blocks(o: Array, d: Array, blk: int) -> tuple[Array, Array, Array]:
-    """Rays in coherent order as (blocks, blk, 3) (the last padded with rays that miss), and the
-    order."""
-    perm = _coherent_order(o, d)
-    o, d = o[perm], d[perm]
-    pad = -o.shape[0] % blk
-    o = jnp.concatenate([o, jnp.full((pad, 3), 1e7, _F32)])
-    d = jnp.concatenate([d, jnp.tile(jnp.array([[0.0, 0.0, 1.0]], _F32), (pad, 1))])
-    return o.reshape(-1, blk, 3), d.reshape(-1, blk, 3), perm
+    return _spread_bits(g[:, 0]) | (_spread_bits(g[:, 1]) << 1) | (_spread_bits(g[:, 2]) << 2)
 
 
 @jax.jit
-def _unsorted(parts: list[Hit], perm: Array) -> Hit:
-    """The hits of :func:`_sorted_blocks`' blocks back in the callers' ray order."""
-    n = perm.shape[0]
-    inv = jnp.argsort(perm)
-    return Hit(*(jnp.concatenate(xs)[:n][inv] for xs in zip(*parts, strict=True)))
+def _coherent_order(o: Array, d: Array) -> Array:
+    """Ray order along a 3D Morton curve of ``o + 500 d``."""
+    return jnp.argsort(_morton_code(o, d))
+
+
+@jax.jit
+def _maybe_active(scene: Scene, o: Array, d: Array, max_dist: Array) -> Array:
+    """Rays that may enter some object's bound within ``max_dist`` (a superset of the rays the
+    marcher traces: the bounds inflated by 0.1 % + 0.5 mm, far beyond float32 rounding)."""
+    d = d / jnp.linalg.norm(d, axis=1, keepdims=True)
+    t_in = jnp.full(o.shape[0], jnp.inf, _F32)
+    for _, b in scene._kinds():
+        c, R, ax = jax.vmap(lambda x: x.bounding_ellipsoid())(b)
+        A = jnp.swapaxes(R, 1, 2) / (ax * 1.001 + 0.5)[:, :, None]  # (K, 3, 3): R^T / axes
+        # structure of arrays, (R, K) per component: broadcasts fuse into one loop on CPU
+        rel = [o[:, k, None] - c[None, :, k] for k in range(3)]
+        oo = [sum(A[None, :, i, k] * rel[k] for k in range(3)) for i in range(3)]
+        dd = [sum(A[None, :, i, k] * d[:, k, None] for k in range(3)) for i in range(3)]
+        qa = dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2]
+        qb = oo[0] * dd[0] + oo[1] * dd[1] + oo[2] * dd[2]
+        qc = oo[0] * oo[0] + oo[1] * oo[1] + oo[2] * oo[2] - 1.0
+        disc = qb * qb - qa * qc
+        sq = jnp.sqrt(jnp.maximum(disc, 0.0))
+        t0 = (-qb - sq) / qa
+        t1 = (-qb + sq) / qa
+        t0 = jnp.where((disc > 0) & (t1 > 0), jnp.maximum(t0, 0.0), jnp.inf)
+        t_in = jnp.minimum(t_in, t0.min(axis=1))
+    return t_in <= max_dist + 1.0
 
 
 @eqx.filter_jit
