@@ -14,9 +14,10 @@ Ray casting (:meth:`Scene.raycast`) is sphere tracing on Lipschitz-bounded SDFs:
   steps on its last two samples (clamped to ``4 |sdf| + 0.5`` mm), and two final Newton steps
   along the ray make ``t`` exact to ~``eps`` even on grazing rays;
 * rays are processed in chunks (``lax.map``); a chunk stops as soon as all its rays are done;
-* only the rays that can enter a bound within range are marched (a conservative test against
-  the bounds inflated by 0.1 % + 0.5 mm), in coherent order (a Morton curve), packed into fixed
-  blocks; every other ray gets the no-hit values, which is what marching it gives. A ray's
+* only the rays that may hit something are marched (a conservative test: the bounds inflated
+  by 0.1 % + 0.5 mm, and near a stem's segment or a fruit's containing cylinder), in coherent
+  order (a Morton curve), packed into fixed blocks; every other ray gets the no-hit values,
+  which is what marching it gives. A ray's
   result does not depend on the other rays of its chunk or on the number of chunks per call
   (the compiled chunk is the same), so the packing changes no bit of the hits
   (``tests/test_twin_speed.py``).
@@ -302,12 +303,12 @@ class Scene(eqx.Module):
         args = (max_dist, int(max_steps), float(eps), tuple(int(c) for c in n_candidates))
         if n <= chunk or block <= 0:
             return _raycast(self, o, d, *args, chunk)
-        # Only the rays that may enter a bound within range are marched; the others get the
-        # no-hit values (exactly what marching them returns). They are marched in coherent order
+        # Only the rays that may hit something are marched (:func:`_may_hit`); the others get
+        # the no-hit values (exactly what marching them returns). They are marched in coherent order
         # (a Morton curve of a point 500 mm down each ray: a chunk's rays pass the same objects
         # and end together), packed into fixed-size blocks (one compiled program serves every
         # ray count); a ray's hit is the same bits whatever its chunk companions.
-        idx = np.flatnonzero(np.asarray(_maybe_active(self, o, d, max_dist)))
+        idx = np.flatnonzero(np.asarray(_may_hit(self, o, d, max_dist)))
         t_all = np.full(n, np.inf, np.float32)
         hit_all = np.zeros(n, bool)
         kind_all = np.zeros(n, np.int32)
@@ -382,19 +383,43 @@ def _coherent_order(o: Array, d: Array) -> Array:
     return jnp.argsort(_morton_code(o, d))
 
 
+def _line_segment_dist(o, d, a, b):
+    """Distance between the lines ``o + t d`` (unit ``d``; (R, 3) as 3 (R, 1) columns) and the
+    segments ``a b`` ((K, 3) as 3 (1, K) rows): (R, K)."""
+    w0 = [a[k] - o[k] for k in range(3)]
+    u = [b[k] - a[k] for k in range(3)]
+    w0d = w0[0] * d[0] + w0[1] * d[1] + w0[2] * d[2]
+    ud = u[0] * d[0] + u[1] * d[1] + u[2] * d[2]
+    w0 = [w0[k] - w0d * d[k] for k in range(3)]  # components across the line
+    w1 = [u[k] - ud * d[k] for k in range(3)]
+    n1 = w1[0] * w1[0] + w1[1] * w1[1] + w1[2] * w1[2]
+    s = -(w0[0] * w1[0] + w0[1] * w1[1] + w0[2] * w1[2]) / jnp.maximum(n1, 1e-12)
+    s = jnp.clip(s, 0.0, 1.0)
+    r = [w0[k] + s * w1[k] for k in range(3)]
+    return jnp.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+
+
 @jax.jit
-def _maybe_active(scene: Scene, o: Array, d: Array, max_dist: Array) -> Array:
-    """Rays that may enter some object's bound within ``max_dist`` (a superset of the rays the
-    marcher traces: the bounds inflated by 0.1 % + 0.5 mm, far beyond float32 rounding)."""
+def _may_hit(scene: Scene, o: Array, d: Array, max_dist: Array) -> Array:
+    """Rays that may hit something: a superset of the rays whose cast returns a hit.
+
+    A hit on an object needs the ray to enter the object's bound within ``max_dist`` (tested
+    with the bounds inflated by 0.1 % + 0.5 mm, far beyond float32 rounding) and to pass near
+    the object itself: within ``radius + 1 mm`` of a stem's segment (its SDF is exact and a
+    hit has ``|sdf| < eps``), within ``1.05 max_radius + 1.5 mm`` of a fruit's axis segment
+    (the cylinder of :attr:`~pepperjax.sim.fruits.Fruit.max_radius` contains the body).
+    Leaves are tested by their bound only. Every other ray's cast gives the no-hit values."""
     d = d / jnp.linalg.norm(d, axis=1, keepdims=True)
-    t_in = jnp.full(o.shape[0], jnp.inf, _F32)
-    for _, b in scene._kinds():
+    oc = [o[:, k, None] for k in range(3)]
+    dc = [d[:, k, None] for k in range(3)]
+    may = jnp.zeros(o.shape[0], bool)
+    for kind, b in scene._kinds():
         c, R, ax = jax.vmap(lambda x: x.bounding_ellipsoid())(b)
         A = jnp.swapaxes(R, 1, 2) / (ax * 1.001 + 0.5)[:, :, None]  # (K, 3, 3): R^T / axes
         # structure of arrays, (R, K) per component: broadcasts fuse into one loop on CPU
-        rel = [o[:, k, None] - c[None, :, k] for k in range(3)]
+        rel = [oc[k] - c[None, :, k] for k in range(3)]
         oo = [sum(A[None, :, i, k] * rel[k] for k in range(3)) for i in range(3)]
-        dd = [sum(A[None, :, i, k] * d[:, k, None] for k in range(3)) for i in range(3)]
+        dd = [sum(A[None, :, i, k] * dc[k] for k in range(3)) for i in range(3)]
         qa = dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2]
         qb = oo[0] * dd[0] + oo[1] * dd[1] + oo[2] * dd[2]
         qc = oo[0] * oo[0] + oo[1] * oo[1] + oo[2] * oo[2] - 1.0
@@ -402,9 +427,18 @@ def _maybe_active(scene: Scene, o: Array, d: Array, max_dist: Array) -> Array:
         sq = jnp.sqrt(jnp.maximum(disc, 0.0))
         t0 = (-qb - sq) / qa
         t1 = (-qb + sq) / qa
-        t0 = jnp.where((disc > 0) & (t1 > 0), jnp.maximum(t0, 0.0), jnp.inf)
-        t_in = jnp.minimum(t_in, t0.min(axis=1))
-    return t_in <= max_dist + 1.0
+        near = (disc > 0) & (t1 > 0) & (jnp.maximum(t0, 0.0) <= max_dist + 1.0)
+        if kind == KIND_STEM:
+            seg = _line_segment_dist(oc, dc, [b.a[None, :, k] for k in range(3)],
+                                     [b.b[None, :, k] for k in range(3)])  # fmt: skip
+            near = near & (seg <= b.radius[None, :] + 1.0)
+        elif kind == KIND_FRUIT:
+            top = b.t + b.R[:, :, 2] * b.length[:, None]
+            seg = _line_segment_dist(oc, dc, [b.t[None, :, k] for k in range(3)],
+                                     [top[None, :, k] for k in range(3)])  # fmt: skip
+            near = near & (seg <= 1.05 * b.max_radius[None, :] + 1.5)
+        may = may | jnp.any(near, axis=1)
+    return may
 
 
 @eqx.filter_jit
