@@ -191,18 +191,21 @@ def test_fit_gradients_against_finite_differences():
 
     def top(p):  # p = (shift x, y, z, scale about the centroid)
         Xs = (X - c) * p[3] + c + p[:3]
-        fit = fit_shape_pose(Xs, init, prior, x_mask=ym, rtol=1e-6, atol=1e-6, max_steps=100)
+        fit = fit_shape_pose(Xs, init, prior, x_mask=ym, rtol=1e-6, atol=1e-6, max_steps=100,
+                             n_fit=128)  # a small point budget: each LM step is cheap
         return stem.cutting_point(fit.transform, fit.model, 10.0)
 
+    # one program for the value and the forward-mode Jacobian through both LM stages
+    # (implicit JVP): one compile serves the derivative and both finite-difference values
+    value_and_jac = jax.jit(lambda p: (top(p), jax.jacfwd(top)(p)))
     p0 = jnp.array([0.0, 0.0, 0.0, 1.0])
-    # one forward-mode pass through both LM stages (implicit JVP): one compile for all four
-    J = np.asarray(jax.jacfwd(top)(p0))
+    J = np.asarray(value_and_jac(p0)[1])
     # moving every point moves the cutting point with it: d cp / d shift = I
     np.testing.assert_allclose(J[:, :3], np.eye(3), atol=0.03)
     # scaling the points about their centroid: implicit derivative against central differences
     h = 0.01
     dp = jnp.array([0.0, 0.0, 0.0, h])
-    fd = (np.asarray(top(p0 + dp)) - np.asarray(top(p0 - dp))) / (2 * h)
+    fd = (np.asarray(value_and_jac(p0 + dp)[0]) - np.asarray(value_and_jac(p0 - dp)[0])) / (2 * h)
     assert np.linalg.norm(J[:, 3] - fd) < 0.05 * np.linalg.norm(fd) + 0.5
 
 

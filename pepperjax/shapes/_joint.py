@@ -189,6 +189,12 @@ def _spread(X: Array, mask: Array, k: int) -> tuple[Array, Array]:
     return X[idx[pick]], n_valid
 
 
+def _no_grad(tree):
+    """``stop_gradient`` on the arrays of ``tree`` (Python numbers stay compile-time constants)."""
+    keep = lambda a: a if isinstance(a, float | int) else jax.lax.stop_gradient(a)  # noqa: E731
+    return jax.tree.map(keep, tree)
+
+
 @eqx.filter_jit
 def _fit(X, mask, init, prior, noise_mm, loss_scale_mm, n_eff, rtol, atol, max_steps, n_fit):
     R0, t0, log_s = _start(init)
@@ -203,9 +209,13 @@ def _fit(X, mask, init, prior, noise_mm, loss_scale_mm, n_eff, rtol, atol, max_s
     solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
     # stage 1: pose and scale with the prior's shape (the shape must not absorb a pose error
     # of the start), stage 2: pose and shape
+    # No derivatives through stage 1: it only supplies stage 2's start, and the implicit
+    # adjoint's derivative of an optimum does not depend on the start (the same values and
+    # derivatives; a forward-mode or reverse pass then traces one solve's rule, not two)
     sol1 = optx.least_squares(
-        _residuals_pose, solver, jnp.concatenate([theta0[:6], jnp.zeros(1, X.dtype)]),
-        args=(*args, z0), max_steps=max_steps, throw=False,
+        _residuals_pose, solver,
+        jax.lax.stop_gradient(jnp.concatenate([theta0[:6], jnp.zeros(1, X.dtype)])),
+        args=_no_grad((*args, z0)), max_steps=max_steps, throw=False,
     )
     theta1 = jnp.concatenate(
         [sol1.value[:6], z0 + sol1.value[6] * jnp.asarray(_SCALE_DIRS, X.dtype)]
