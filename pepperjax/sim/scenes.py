@@ -24,6 +24,7 @@ seeded from them); the angle test runs in ``n_jobs`` joblib processes.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
@@ -397,6 +398,17 @@ def _measure_kw(rig: _profiles.RigProfile, err: dict, cfl_true) -> dict[str, Any
     )
 
 
+@functools.lru_cache(maxsize=4)
+def _lab_fruits(lab_seed: int, shapes: str, irregular, n_fruits: int) -> tuple:
+    """The angle test's fruits (the lab set, then drawn ones past 10), once per process (a
+    worker runs many batches; the fruits are immutable)."""
+    fruits = lab_set(lab_seed, shapes, irregular)
+    extra_n = max(0, n_fruits - len(fruits))
+    if extra_n:
+        fruits += sample_population(jax.random.key(lab_seed + 1), extra_n, shapes, irregular)
+    return tuple(fruits)
+
+
 def _angle_worker(tasks: list[dict], common: dict) -> list[dict]:
     from pepperjax import io
     from pepperjax.camera import Camera
@@ -410,11 +422,8 @@ def _angle_worker(tasks: list[dict], common: dict) -> list[dict]:
     cfl_true = cfl if rig.is_ideal else rig.camera_from_lidar(true=True)
     spec = common["spec"]
     proto = common["protocol"]
-    fruits = lab_set(common["lab_seed"], rig.fruit_shapes, rig.irregular_fraction)
-    extra_n = max(0, common["n_fruits"] - len(fruits))
-    if extra_n:
-        fruits += sample_population(jax.random.key(common["lab_seed"] + 1), extra_n,
-                                    rig.fruit_shapes, rig.irregular_fraction)  # fmt: skip
+    fruits = list(_lab_fruits(common["lab_seed"], rig.fruit_shapes,
+                              rig.irregular_fraction, common["n_fruits"]))  # fmt: skip
     params = _rig.PlatformParams.coerce(common["platform"])  # nominal
     params_true = params.misaligned(rig.platform_rot_deg, rig.platform_offset_mm)
     results = []
