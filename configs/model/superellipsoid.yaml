@@ -16,10 +16,11 @@ loss_scale_mm: 1.5  # Cauchy loss scale, mm (chosen on the development set, seed
 n_eff: 30.0       # effective number of independent cluster points (the prior's weight)
 # posterior=laplace: sd (depth, side, axis of the fruit, mm) of the constant discrepancy term added
 # to the Laplace posterior of pose and shape, and a factor on that posterior's sds. Fitted on the
-# training angle tests (seeds 1 and 2, every 2nd pose, 123 fits): without a discrepancy the 90 %
-# region already covers 98.4 %, so none is needed; the factor 0.72 brings coverage to 90 %
-# (docs/fruit_models.md).
+# training angle tests through `pepperjax estimate ... posterior=laplace` (seeds 1, 2, 3 with 2, 3,
+# 2 fruits x 49 poses, 343 fits): the factor 0.785 brings the 90 % region's coverage to 90.1 %;
+# an added isotropic discrepancy of 0.5-2 mm (with a smaller factor) did no better per fruit, so
+# none is added (docs/fruit_models.md).
 discrepancy_mm: [0.0, 0.0, 0.0]
-posterior_scale: 0.72
+posterior_scale: 0.785
 grid: 50
 delta: 10.0       # cutting point distance above the fruit top, mm
