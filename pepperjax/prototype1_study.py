@@ -682,9 +682,10 @@ def _groups(rows: pd.DataFrame, axis: str) -> list:
 
 def _reml_one_way(r: np.ndarray, groups: list, floor: float, level_effect: bool) -> dict:
     """REML fit of ``r = mu + w_g + eps`` (``w_g ~ N(0, tau^2)`` per group, ``eps ~ N(0, V)``,
-    ``V = floor + s^2``): ``mu`` (GLS), ``s``, ``tau`` (0 unless ``level_effect``), ``V`` and the
-    restricted log-likelihood. Without the shared term it is the closed form
-    ``V = max(S / (n - 1), floor)``."""
+    ``V = floor + s^2``): ``mu`` (GLS), ``s``, ``tau`` (0 unless ``level_effect``), ``V``, the
+    restricted log-likelihood, ``A = 1' Sigma^-1 1`` (the GLS precision of ``mu``)
+    and ``groups`` (``{group: (n, mean residual)}``, for the BLUP). Without the shared term it is
+    the closed form ``V = max(S / (n - 1), floor)``."""
     n = len(r)
     keys = sorted(set(groups))
     idx = np.array([keys.index(g) for g in groups])
@@ -692,21 +693,22 @@ def _reml_one_way(r: np.ndarray, groups: list, floor: float, level_effect: bool)
     Rg = np.bincount(idx, weights=r, minlength=len(keys))
     Qg = np.bincount(idx, weights=r**2, minlength=len(keys))
 
-    def reml(V: float, t2: float) -> tuple[float, float]:
+    def reml(V: float, t2: float) -> tuple[float, float, float]:
         d = V + ng * t2
         A = float(np.sum(ng / d))
         B = float(np.sum(Rg / d))
         rSr = float(np.sum(Qg - t2 * Rg**2 / d)) / V
         logdet = float(np.sum((ng - 1) * np.log(V) + np.log(d)))
         ll = -0.5 * ((n - 1) * np.log(2 * np.pi) + logdet + np.log(A) + rSr - B**2 / A)
-        return ll, B / A
+        return ll, B / A, A
 
+    groups = {g: (int(ng[i]), float(Rg[i] / ng[i])) for i, g in enumerate(keys)}
     S = float(np.sum((r - r.mean()) ** 2))
     if not level_effect:
         V = max(S / (n - 1), floor)
-        ll, mu = reml(V, 0.0)
+        ll, mu, A = reml(V, 0.0)
         return {"mu": mu, "s": float(np.sqrt(V - floor)), "tau": 0.0, "V": V, "loglik": ll,
-                "free": bool(S / (n - 1) >= floor)}  # fmt: skip
+                "free": bool(S / (n - 1) >= floor), "A": A, "groups": groups}  # fmt: skip
     from scipy.optimize import minimize
 
     def nll(p):
@@ -721,8 +723,9 @@ def _reml_one_way(r: np.ndarray, groups: list, floor: float, level_effect: bool)
             best = res
     s_, t_ = (float(abs(v)) for v in best.x)
     V = floor + s_**2
-    ll, mu = reml(V, t_**2)
-    return {"mu": mu, "s": s_, "tau": t_, "V": V, "loglik": ll, "free": s_ > 1e-3}
+    ll, mu, A = reml(V, t_**2)
+    return {"mu": mu, "s": s_, "tau": t_, "V": V, "loglik": ll, "free": s_ > 1e-3, "A": A,
+            "groups": groups}  # fmt: skip
 
 
 def fit_rig(
@@ -749,7 +752,7 @@ def fit_rig(
     if len(fit_rows) < 3:
         raise InputError("table", len(fit_rows), "needs >= 3 rows to fit")
     keys = ["set_roll_deg", "set_pitch_deg"]
-    prof, per_level = [], {}
+    prof, per_level, fits = [], {}, {}
     for level in sorted(set(bank.slice_sd_mm)):
         means, var, k = _bank_level(bank, level)
         if k < 2:
@@ -760,6 +763,7 @@ def fit_rig(
             r = fit_rows[f"err_{a}_deg"].to_numpy() - m.to_numpy()
             floor = var[a] * (1 + 1 / k)
             f = _reml_one_way(r, _groups(fit_rows, a), floor, level_effect)
+            fits[(float(level), a)] = f
             rec["loglik"] += f["loglik"]
             rec.update(
                 {
@@ -770,14 +774,12 @@ def fit_rig(
                     f"sigma_{a}": float(np.sqrt(var[a])),
                     f"V_{a}": f["V"],
                     f"n_{a}": len(r),
-                    f"_r_{a}": r,
                 }
             )
         prof.append(rec)
         per_level[float(level)] = means
     if not prof:
         raise InputError("bank", len(bank), "no level with >= 2 ok scans per setting")
-    residuals = [{k: rec.pop(k) for k in list(rec) if k.startswith("_r_")} for rec in prof]
     profile = pd.DataFrame(prof)
     free = profile.free_roll & profile.free_pitch
     if free.any():  # the largest level the errors' spread allows (see RigFit)
@@ -789,16 +791,12 @@ def fit_rig(
     pred = [{"set_roll_deg": r.set_roll_deg, "set_pitch_deg": r.set_pitch_deg} for r in
             held.itertuples()]  # fmt: skip
     for a in _AXES:
-        V, t2, mu = float(best[f"V_{a}"]), float(best[f"tau_{a}"]) ** 2, -float(best[f"b_{a}"])
-        r_fit, g_fit = residuals[i_best][f"_r_{a}"], _groups(fit_rows, a)
-        ng = {g: g_fit.count(g) for g in set(g_fit)}
-        A = sum(n / (V + n * t2) for n in ng.values())
+        f = fits[(float(best.slice_sd_mm), a)]
+        V, t2, mu, A = f["V"], f["tau"] ** 2, f["mu"], f["A"]
         for rec, r, g in zip(pred, held.itertuples(), _groups(held, a), strict=True):
             m = float(means.loc[(r.set_roll_deg, r.set_pitch_deg), f"err_{a}_deg"])
-            n_g = ng.get(g, 0)
+            n_g, mean_g = f["groups"].get(g, (0, 0.0))
             k_g = n_g * t2 / (V + n_g * t2)  # BLUP shrinkage of the group's mean residual
-            mean_g = float(np.mean([x for x, h in zip(r_fit, g_fit, strict=True) if h == g])) \
-                if n_g else 0.0  # fmt: skip
             rec.update(
                 {
                     f"thesis_err_{a}_deg": getattr(r, f"err_{a}_deg"),
@@ -871,12 +869,14 @@ def _held_out_mae(pred: pd.DataFrame, *, n_draws: int = 20000, seed: int = 0) ->
     out = {}
     for a in _AXES:
         mu, sd = pred[f"pred_mean_{a}_deg"].to_numpy(), pred[f"pred_sd_{a}_deg"].to_numpy()
-        z = sd * rng.standard_normal((n_draws, len(mu)))
+        e = rng.standard_normal((n_draws, len(mu)))
         if f"group_{a}" in pred:  # rows of one table and set angle share part of the error
             sh = pred[f"pred_shared_sd_{a}_deg"].to_numpy()
             codes, groups = pd.factorize(pred[f"group_{a}"])
             zg = rng.standard_normal((n_draws, len(groups)))[:, codes]
-            z = np.sqrt(np.maximum(sd**2 - sh**2, 0.0)) * z / np.where(sd > 0, sd, 1.0) + sh * zg
+            z = np.sqrt(np.maximum(sd**2 - sh**2, 0.0)) * e + sh * zg
+        else:
+            z = sd * e
         draws = np.abs(mu + z).mean(1)
         th = float(pred[f"thesis_err_{a}_deg"].abs().mean())
         lo, hi = np.quantile(draws, [0.05, 0.95])
