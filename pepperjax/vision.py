@@ -104,13 +104,13 @@ class VisionParams:
         picks the segment nearest to: the acquisition's setting, not a measured value. None: the
         camera's principal point row ``cc_y``. The thesis's code used 360 (Appendix A
         ``cam_center``; its calibrated ``cc_y`` was 294).
-    target : {"centre_row", "registered"}
-        How :func:`select_target` picks the target among the segments: the one whose centroid row
-        is nearest the centre row (``"centre_row"``, the default), or the one whose centroid is
-        nearest the registered target's centroid when the caller passes it (``"registered"``:
-        the target search's own record, e.g. a log's ``target_centroid_px``; without one, the
-        centre row). Several fruits at about the registration row make the first pick the wrong
-        one.
+    target : {"registered", "centre_row"}
+        How :func:`select_target` picks the target among the segments: the one whose centroid is
+        nearest the registered target's centroid when the caller passes it (``"registered"``, the
+        default: the target search's own record, e.g. a log's ``target_centroid_px``; without
+        one, the centre row), or always the one whose centroid row is nearest the centre row
+        (``"centre_row"``, the thesis code's pick). Several fruits at about the registration row
+        make the centre-row pick the wrong one.
     reference_size : (int, int)
         ``(width, height)`` the pixel constants refer to. ``(1280, 720)``.
     """
@@ -130,7 +130,7 @@ class VisionParams:
     inpaint: str = "biharmonic"
     inpaint_radius: float = 5.0
     centre_row_px: float | None = None
-    target: str = "centre_row"
+    target: str = "registered"
     reference_size: tuple[int, int] = REFERENCE_SIZE
 
     def __post_init__(self):

@@ -221,10 +221,10 @@ def test_estimator_selects_the_target_at_the_rigs_registration_row():
     # nominal setting; an explicit vision.centre_row_px wins; the ideal rig keeps cc_y
     assert pipeline_config(to_plain(_compose("estimate"))).vision.centre_row_px is None
     thesis = pipeline_config(to_plain(_compose("estimate", ["rig=thesis"])))
-    assert thesis.vision.centre_row_px == 360.0 and thesis.vision.target == "centre_row"
-    own = ["rig=thesis", "vision.centre_row_px=300", "vision.target=registered"]
+    assert thesis.vision.centre_row_px == 360.0 and thesis.vision.target == "registered"
+    own = ["rig=thesis", "vision.centre_row_px=300", "vision.target=centre_row"]
     v = pipeline_config(to_plain(_compose("estimate", own))).vision
-    assert (v.centre_row_px, v.target) == (300.0, "registered")
+    assert (v.centre_row_px, v.target) == (300.0, "centre_row")
     with pytest.raises(ConfigError, match=r"vision\.target"):
         pipeline_config(to_plain(_compose("estimate", ["vision.target=nearest"])))
 

@@ -244,8 +244,11 @@ def test_select_target_by_registration_row_or_registered_centroid(camera):
     assert vision.select_target(img, camera, reg).mask[masks[0]].mean() > 0.95
     t = vision.select_target(img, camera, reg, registered_px=(np.nan, 0.0))
     assert t.mask[masks[0]].mean() > 0.95
-    # the default rule ignores a record
+    # the default rule is the registered one; the centre-row rule ignores a record
     t = vision.select_target(img, camera, registered_px=(232.0, c + 14))
+    assert t.mask[masks[1]].mean() > 0.95
+    row_rule = vision.VisionParams(target="centre_row")
+    t = vision.select_target(img, camera, row_rule, registered_px=(232.0, c + 14))
     assert t.mask[masks[0]].mean() > 0.95
     with pytest.raises(InputError, match="target"):
         vision.VisionParams(target="nearest")

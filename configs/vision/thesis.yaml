@@ -15,4 +15,4 @@ height_window_mm: 21.0
 inpaint: biharmonic     # biharmonic | ns | telea
 inpaint_radius: 5.0
 centre_row_px: null     # registration row (px at 720 high); null: the rig profile's (rig=thesis: 360, the code's cam_center), else cc_y
-target: centre_row      # centre_row: the segment nearest the centre row | registered: nearest the logged registered centroid
+target: registered      # registered: nearest the logged registered centroid (none logged: centre row) | centre_row: nearest the centre row
