@@ -30,13 +30,14 @@ __all__ = ["run"]
 
 def _table(path: Path, name: str, cfg: Any, c: Any, method: Any, cache: Path) -> pd.DataFrame:
     from pepperjax import io
-    from pepperjax.config import pipeline_config, to_plain
+    from pepperjax.config import to_plain
     from pepperjax.posterior import ModelOptions, StemPrior, calibration
 
     key = json.dumps(
         {k: to_plain(cfg[k]) for k in ("vision", "cloud", "model", "cpd")}
         | {"path": str(path), "methods": list(c.cpd_methods), "posterior": repr(method),
-           "options": to_plain(c.options), "prior": to_plain(c.prior)},
+           "options": to_plain(c.options), "prior": to_plain(c.prior)}
+        | ({} if str(c.get("rig", "ideal")) == "ideal" else {"rig": str(c.rig)}),
         sort_keys=True, default=str,
     )  # fmt: skip
     out = cache / f"table-{name}-{hashlib.sha1(key.encode()).hexdigest()[:10]}.parquet"
@@ -44,7 +45,7 @@ def _table(path: Path, name: str, cfg: Any, c: Any, method: Any, cache: Path) ->
         return pd.read_parquet(out)
     t0 = time.perf_counter()
     ds = io.open_dataset(path)
-    pcfg = pipeline_config(to_plain(cfg))
+    pcfg = _pipeline_config(cfg)
     cases = calibration.collect_cases((ds.get(i) for i in ds.ids), pcfg, dataset=name,
                                       methods=tuple(c.cpd_methods))  # fmt: skip
     table = calibration.posterior_table(
@@ -55,6 +56,17 @@ def _table(path: Path, name: str, cfg: Any, c: Any, method: Any, cache: Path) ->
     table.to_parquet(out)
     log.info("%s: %d rows in %.0f s", name, len(table), time.perf_counter() - t0)
     return table
+
+
+def _pipeline_config(cfg: Any) -> Any:
+    """The estimator's settings for the scenes of ``calibration.rig``: as ``pepperjax estimate
+    rig=<that profile>`` builds them (the profile's registration row when ``vision.centre_row_px``
+    is unset), so that the fitted terms see the estimates they will be used on."""
+    from pepperjax.config import pipeline_config, to_plain
+
+    plain = to_plain(cfg)
+    rig = str(plain["calibration"].get("rig", "ideal"))
+    return pipeline_config(plain if rig == "ideal" else plain | {"rig": {"name": rig}})
 
 
 def _datasets(split: Any, cache: Path, rig: str = "ideal") -> list[tuple[str, Path]]:
@@ -152,14 +164,13 @@ def run(cfg: Any) -> dict[str, Any]:
 
 def _cases_of(path: Path, name: str, cfg: Any, c: Any, sub: pd.DataFrame) -> list:
     from pepperjax import io
-    from pepperjax.config import pipeline_config, to_plain
     from pepperjax.posterior import calibration
 
     ids = sorted(set(sub.loc[sub["dataset"] == name, "id"]))
     if not ids:
         return []
     ds = io.open_dataset(path)
-    pcfg = pipeline_config(to_plain(cfg))
+    pcfg = _pipeline_config(cfg)
     cases = calibration.collect_cases((ds.get(i) for i in ids), pcfg, dataset=name,
                                       methods=tuple(c.cpd_methods))  # fmt: skip
     keep = set(zip(sub["id"], sub["cpd_method"], strict=True))
