@@ -103,6 +103,11 @@ class CPDParams:
     ``strategies`` are the M-steps (:class:`pepperjax.cpd.MStep`) the method names refer to, each
     by its ``name``: by default affine and rigid with scale (eq. 3-3), as the thesis compared;
     add an ``MStep`` subclass here to run another registration through the pipeline.
+
+    ``coarse_iter > 0`` with ``coarse_stride > 1`` runs the first ``coarse_iter`` of the
+    ``max_iter`` EM iterations on every ``coarse_stride``-th point of both sets
+    (:func:`pepperjax.cpd.register_coarse_to_fine`, an approximation of exact EM; at grid 100,
+    stride 4 is about grid-50 density). The defaults (1, 0) are exact EM.
     """
 
     method: str = "affine"
@@ -110,6 +115,19 @@ class CPDParams:
     max_iter: int = 30
     tol: float = 1e-5
     strategies: tuple[cpd.MStep, ...] = field(default_factory=_default_strategies)
+    coarse_stride: int = 1
+    coarse_iter: int = 0
+
+    def __post_init__(self):
+        for name, lo in (("coarse_stride", 1), ("coarse_iter", 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
+                raise InputError(name, v, f"expected an int >= {lo}")
+
+    @property
+    def coarse_to_fine(self) -> bool:
+        """Whether registrations start with a strided coarse stage."""
+        return self.coarse_iter > 0 and self.coarse_stride > 1
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -396,9 +414,7 @@ def _register_one(prep: _Prepared, cfg: PipelineConfig) -> PoseEstimate:
     try:
         Y, y_mask = _model_grid(cfg)
         X, x_mask, Y, y_mask = _equalize(prep.X, prep.x_mask, Y, y_mask, cfg, est.measurement_id)
-        result = cpd.register(
-            jnp.asarray(X),
-            jnp.asarray(Y),
+        kw: dict[str, Any] = dict(
             method=cfg.cpd.strategy(est.method),
             w=cfg.cpd.w,
             max_iter=cfg.cpd.max_iter,
@@ -406,6 +422,11 @@ def _register_one(prep: _Prepared, cfg: PipelineConfig) -> PoseEstimate:
             x_mask=jnp.asarray(x_mask),
             y_mask=jnp.asarray(y_mask),
         )
+        if cfg.cpd.coarse_to_fine:
+            kw.update(stride=cfg.cpd.coarse_stride, coarse_iter=cfg.cpd.coarse_iter)
+            result = cpd.register_coarse_to_fine(jnp.asarray(X), jnp.asarray(Y), **kw)
+        else:
+            result = cpd.register(jnp.asarray(X), jnp.asarray(Y), **kw)
         jax.block_until_ready(result)
         clock.lap("cpd")
         return _finish(est, result, cfg, clock)
@@ -436,6 +457,10 @@ def estimate_batch(
     methods = list(methods or [cfg.cpd.method])
     if int(batch_size) < 1:
         raise InputError("batch_size", batch_size, "must be >= 1")
+    if int(batch_size) > 1 and cfg.cpd.coarse_to_fine:
+        raise InputError(
+            "batch_size", batch_size, "coarse-to-fine CPD registers one measurement at a time (1)"
+        )
     for mth in methods:
         if mth not in cfg.cpd.names:
             raise InputError("methods", mth, f"expected one of {list(cfg.cpd.names)}")

@@ -239,3 +239,13 @@ def test_registered_centroid_reads_the_acquisitions_record():
     assert registered_centroid(rig).tolist() == [10.0, 20.0]
     assert registered_centroid(SimpleNamespace(metadata={"centroid_px": [1, 2]})).tolist() == [1, 2]
     assert registered_centroid(SimpleNamespace(metadata={"centroid_px": [1]})) is None
+
+
+def test_cpd_coarse_to_fine_settings_reach_the_pipeline():
+    # off by default (exact EM); on from the CLI keys; a bad value is named by its key
+    assert not pipeline_config(to_plain(_compose("estimate"))).cpd.coarse_to_fine
+    on = ["model.grid=100", "cpd.coarse_stride=4", "cpd.coarse_iter=20"]
+    c = pipeline_config(to_plain(_compose("estimate", on))).cpd
+    assert (c.coarse_stride, c.coarse_iter, c.coarse_to_fine) == (4, 20, True)
+    with pytest.raises(ConfigError, match=r"cpd\.coarse_iter"):
+        pipeline_config(to_plain(_compose("estimate", ["cpd.coarse_iter=-1"])))

@@ -103,3 +103,22 @@ def test_config_errors_name_the_field():
         PipelineConfig(grid=2)
     with pytest.raises(InputError, match=r"cloud\.dbscan\.eps"):
         PipelineConfig(cloud=CloudParams(eps_mm=0.0))
+
+
+def test_coarse_to_fine_option_is_exact_off_and_close_on(upright):
+    # defaults are exact EM (the same call as before the option); stride 1 resumes EM exactly;
+    # a strided coarse stage is an approximation that must land near the exact fit
+    base = pipeline.estimate(upright, CFG, "rigid")
+    one = dataclasses.replace(CFG, cpd=CPDParams(method="rigid", coarse_stride=1, coarse_iter=10))
+    assert not one.cpd.coarse_to_fine
+    np.testing.assert_array_equal(pipeline.estimate(upright, one, "rigid").cutting_point,
+                                  base.cutting_point)  # fmt: skip
+    c2f = dataclasses.replace(CFG, cpd=CPDParams(method="rigid", coarse_stride=2, coarse_iter=15))
+    est = pipeline.estimate(upright, c2f, "rigid")
+    assert est.status == base.status, est.error_trace
+    assert int(est.result.n_iter) > 15
+    assert 0 < np.linalg.norm(np.subtract(est.cutting_point, base.cutting_point)) < 1.0
+    with pytest.raises(InputError, match="batch_size"):
+        pipeline.estimate_batch([upright], c2f, ["rigid"], batch_size=2)
+    with pytest.raises(InputError, match="coarse_stride"):
+        CPDParams(coarse_stride=0)

@@ -216,6 +216,8 @@ def pipeline_config(cfg: Mapping[str, Any], method: str | None = None) -> Pipeli
         max_iter=_num("cpd", "max_iter", _get(p, "max_iter", "cpd"), int, 1),
         tol=_num("cpd", "tol", _get(p, "tol", "cpd"), float, 0.0),
         strategies=cpd_strategies(p),
+        coarse_stride=_num("cpd", "coarse_stride", _get(p, "coarse_stride", "cpd", 1), int, 1),
+        coarse_iter=_num("cpd", "coarse_iter", _get(p, "coarse_iter", "cpd", 0), int, 0),
     )
     if not cpd.w < 1.0:
         raise ConfigError("cpd.w", cpd.w, "must be in [0, 1)")

@@ -183,6 +183,8 @@ class CPDConf:
     max_iter: int = 30
     tol: float = 1e-5
     batch_size: int = 1
+    coarse_stride: int = 1
+    coarse_iter: int = 0
 
 
 @dataclass

@@ -22,6 +22,7 @@ import numpy as np
 from jaxtyping import ArrayLike
 
 from .._errors import InputError
+from ._methods import MStep
 from ._register import register
 from ._result import CPDResult
 
@@ -52,7 +53,7 @@ def _subset(P, mask, stride: int):
 def register_coarse_to_fine(
     X: ArrayLike,
     Y: ArrayLike,
-    method: str = "rigid",
+    method: str | MStep = "rigid",
     *,
     stride: int = 2,
     coarse_iter: int = 15,
