@@ -33,8 +33,12 @@ def _table(path: Path, name: str, cfg: Any, c: Any, method: Any, cache: Path) ->
     from pepperjax.config import to_plain
     from pepperjax.posterior import ModelOptions, StemPrior, calibration
 
+    sections = {k: to_plain(cfg[k]) for k in ("vision", "cloud", "model", "cpd")}
+    for k, off in (("coarse_stride", 1), ("coarse_iter", 0)):  # exact EM: keys of before
+        if sections["cpd"].get(k) == off:
+            sections["cpd"].pop(k)
     key = json.dumps(
-        {k: to_plain(cfg[k]) for k in ("vision", "cloud", "model", "cpd")}
+        sections
         | {"path": str(path), "methods": list(c.cpd_methods), "posterior": repr(method),
            "options": to_plain(c.options), "prior": to_plain(c.prior)}
         | ({} if str(c.get("rig", "ideal")) == "ideal" else {"rig": str(c.rig)}),
