@@ -10,8 +10,8 @@ reported apart), stage by stage.
 
 ``--accuracy`` instead asks whether grid 100 is worth it: every measurement of the dataset
 through the pipeline at grid 50, at grid 100, and at grid 100 with the coarse-to-fine
-registration (:func:`pepperjax.cpd._multires.register_coarse_to_fine`: the first
-``--coarse-iter`` iterations on every ``--stride``-th point, about grid-50 density at stride 4),
+registration (``cpd.coarse_stride`` / ``cpd.coarse_iter``: the first ``--coarse-iter``
+iterations on every ``--stride``-th point, about grid-50 density at stride 4),
 both methods; prints the cutting-point error against the twin's truth (paired differences to
 grid 50) and the time per measurement, all in the same run.
 """
@@ -60,46 +60,30 @@ def _pycpd_estimate(m, cfg, method: str) -> tuple[float, dict]:
 
 def _accuracy(a) -> None:
     """Grid 50 vs grid 100 (exact and coarse-to-fine) on the same measurements."""
-    import contextlib
+    import dataclasses
     import os
 
-    from pepperjax import cpd, pipeline
-    from pepperjax.cpd import register_coarse_to_fine
+    from pepperjax import pipeline
     from pepperjax.evaluation import estimate_dataset
 
     ds = _dataset(a.data)
     ids = list(ds.ids)[: a.n] if a.n else list(ds.ids)
-
-    @contextlib.contextmanager
-    def coarse_to_fine():
-        orig = cpd.register
-
-        def c2f(X, Y, method="rigid", **kw):
-            return register_coarse_to_fine(X, Y, method, stride=a.stride,
-                                           coarse_iter=a.coarse_iter, **kw)
-
-        pipeline.cpd.register = c2f
-        try:
-            yield
-        finally:
-            pipeline.cpd.register = orig
-
-    cases = [("grid 50", 50, contextlib.nullcontext), ("grid 100", 100, contextlib.nullcontext),
-             (f"grid 100 c2f s{a.stride} k{a.coarse_iter}", 100, coarse_to_fine)]
+    c2f = pipeline.CPDParams(coarse_stride=a.stride, coarse_iter=a.coarse_iter)
+    cases = [("grid 50", pipeline.PipelineConfig(grid=50)),
+             ("grid 100", pipeline.PipelineConfig(grid=100)),
+             (f"grid 100 c2f s{a.stride} k{a.coarse_iter}",
+              dataclasses.replace(pipeline.PipelineConfig(grid=100), cpd=c2f))]
     out = {}
-    for name, grid, ctx in cases:
-        cfg = pipeline.PipelineConfig(grid=grid)
-        with ctx():
-            estimate_dataset(ds, cfg, methods=["rigid", "affine"], ids=ids[:1])  # compile
-            t0, c0 = time.perf_counter(), time.process_time()
-            run = estimate_dataset(ds, cfg, methods=["rigid", "affine"], ids=ids)
-            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    for name, cfg in cases:
+        estimate_dataset(ds, cfg, methods=["rigid", "affine"], ids=ids[:1])  # compile
+        t0, c0 = time.perf_counter(), time.process_time()
+        run = estimate_dataset(ds, cfg, methods=["rigid", "affine"], ids=ids)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         out[name] = (run.rows, wall / len(ids), cpu / len(ids))
         print(f"# {name}: {wall / len(ids):.2f} s wall, {cpu / len(ids):.2f} s CPU per "
               f"measurement (both methods), load {os.getloadavg()[0]:.1f}", flush=True)
     ref = out["grid 50"][0].set_index(["measurement_id", "method"])
-    where = getattr(ds, "path", a.data)
-    where = where() if callable(where) else where
+    where = a.data or "the built-in benchmark set"
     print(f"\n{len(ids)} measurements of {where}; "
           "cutting-point error total_mm against the twin's truth\n")
     print("| case | method | fitted | mean mm | median mm | p90 mm | paired - grid 50 (mean +- se) "
