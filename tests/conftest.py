@@ -6,12 +6,15 @@ import os
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MPLBACKEND", "Agg")
-# Compiled programs are shared between the xdist workers (and kept for the next run).
+# Compiled programs are shared between the xdist workers and the apps' subprocesses (and kept for
+# the next run). Every program, however quick to compile: the second worker and each subprocess
+# then skip the small ones too (measured on 9 of the slowest files, 2 workers, cold cache: 4 %
+# less CPU than with a 0.5 s threshold).
 os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR",
     os.path.join(os.path.expanduser("~"), ".cache", "pepperjax", "jax-tests"),
 )
-os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 
 import hypothesis
 
