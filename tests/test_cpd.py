@@ -335,9 +335,16 @@ def test_float32_against_float64():
 
 
 def test_truncated_estep_matches_dense():
-    """One E-step, dense vs truncated (tiles, nearest-tile selection, dense overflow tiles)."""
-    from pepperjax.cpd._estep import estep_dense
-    from pepperjax.cpd._truncated import estep_truncated, morton_order, tile_spheres, tiles_needed
+    """One E-step, dense vs truncated (tiles, nearest-tile selection, dense overflow tiles), each
+    under jit as ``register`` runs them (one compiled program each instead of op by op)."""
+    from pepperjax.cpd import _estep, _truncated
+
+    morton_order, tile_spheres, tiles_needed = (
+        jax.jit(f) for f in (_truncated.morton_order, _truncated.tile_spheres,
+                             _truncated.tiles_needed))  # fmt: skip
+    estep_dense = jax.jit(_estep.estep_dense, static_argnames="block_size")
+    estep_truncated = jax.jit(_truncated.estep_truncated,
+                              static_argnames=("block_n", "block_m", "k_tiles", "n_overflow"))
 
     rng = np.random.default_rng(24)
     Y = half_cone(34)
