@@ -162,6 +162,9 @@ class SuperellipsoidConf:
     n_eff: float = 30.0
     discrepancy_mm: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     posterior_scale: float = 1.0
+    extent_margin_mm: float = 2.0
+    extent_sd_mm: float = 0.0
+    tol: float = 1e-4
     grid: int = 50
     delta: float = 10.0
 
