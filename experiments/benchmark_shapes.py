@@ -6,7 +6,9 @@ prepared measurements, interleaved, compile excluded (one warm-up call of each f
         [dataset] [override ...]
 
 ``dataset`` (default ``angle_test``) and further config overrides (e.g.
-``dataset.type_weights=[1,1,0,0]``) select the set as ``pepperjax estimate`` reads it.
+``dataset.type_weights=[1,1,0,0]``) select the set as ``pepperjax estimate`` reads it; each
+model's pipeline settings are the app's (``pepperjax estimate model=cone|superellipsoid``, the
+shipped ``configs/model/*.yaml``).
 
 Prints the pipeline's own stage timings (wall, compilation excluded): registration (CPD + shape
 fit + stem) and the whole measurement, medians per model and their ratios against the cone
@@ -20,9 +22,7 @@ import sys
 import numpy as np
 
 from pepperjax import pipeline
-from pepperjax.config import configured_dataset
-from pepperjax.models import TruncatedCone
-from pepperjax.shapes import superellipsoid_model
+from pepperjax.config import compose, configured_dataset, pipeline_config, to_plain
 
 
 def main(seed: int = 5, n_fruits: int = 3, n_meas: int = 30, dataset: str = "angle_test",
@@ -32,15 +32,16 @@ def main(seed: int = 5, n_fruits: int = 3, n_meas: int = 30, dataset: str = "ang
                              f"dataset.n_fruits={n_fruits}", *overrides])  # fmt: skip
     ids = list(ds.ids)[:: max(1, len(ds.ids) // n_meas)][:n_meas]
     cases = {
-        "cone rigid": (TruncatedCone(), "rigid"),
-        "cone affine": (TruncatedCone(), "affine"),
-        "superellipsoid (rigid CPD + fit)": (superellipsoid_model(), "rigid"),
+        "cone rigid": ("cone", "rigid"),
+        "cone affine": ("cone", "affine"),
+        "superellipsoid (rigid CPD + fit)": ("superellipsoid", "rigid"),
     }
     ms = [ds.get(i) for i in ids]
-    cfgs = {
-        k: pipeline.PipelineConfig(model=model, cpd=pipeline.CPDParams(method=method))
+    cfgs = {  # the app's pipeline settings for each model (configs/model/<name>.yaml)
+        k: pipeline_config(to_plain(compose("estimate", [f"model={model}", "rig=ideal",
+                                                         f"cpd.method={method}"])))
         for k, (model, method) in cases.items()
-    }
+    }  # fmt: skip
     for cfg in cfgs.values():  # warm-up: compile every program once
         pipeline.estimate(ms[0], cfg)
     reg: dict[str, list[float]] = {k: [] for k in cases}

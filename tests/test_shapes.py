@@ -165,10 +165,13 @@ def _view(noise: float = 0.7):
     return true, R, X, ym, init, prior
 
 
+_EXTENT = (1.0, 1.0, 1.0)  # the shipped extent term (configs/model/superellipsoid.yaml)
+
+
 @pytest.mark.slow
 def test_fit_recovers_shape_and_pose_from_a_noisy_partial_view():
     true, R, X, ym, init, prior = _view()
-    fit = fit_shape_pose(X, init, prior, x_mask=ym)
+    fit = fit_shape_pose(X, init, prior, x_mask=ym, extent=_EXTENT)
     assert bool(fit.converged)
     m = fit.model
     truth = Transform.similarity(R, jnp.array(1.0), _T)
@@ -182,6 +185,47 @@ def test_fit_recovers_shape_and_pose_from_a_noisy_partial_view():
     assert float(m.taper) == pytest.approx(0.25, abs=0.08)
     cos = float(jnp.dot(fit.transform.R[:, 2], R[:, 2]))
     assert np.degrees(np.arccos(min(cos, 1.0))) < 2.0
+
+
+@pytest.mark.slow
+def test_extent_term_keeps_a_short_fruit_short():
+    """The points only touch the surface; without the extent term nothing stops the fitted
+    ends from reaching past them. A fruit 16 mm shorter than the prior's mean, started from
+    the prior-mean shape with the tips together: the surface term alone keeps the prior's length
+    and puts the top (and cutting point) above the fruit; with the extent term the length and
+    the cutting point follow the points."""
+    true = Superellipsoid(**{**_TRUE, "length": 72.0})
+    R = rodrigues_to_matrix(_OM)
+    Y, ym = true.grid(50)
+    rng = np.random.default_rng(4)
+    X = Y @ R.T + _T + jnp.asarray(rng.normal(size=Y.shape) * 0.7, jnp.float32)
+    init = Transform.similarity(R, jnp.array(1.0), _T)  # tips together, the prior's length
+    prior = ShapePrior(mean=shape_coords(Superellipsoid(**{**_TRUE, "length": 88.0})),
+                       sd=jnp.array([0.1] * 3 + [1.0] * 3))  # fmt: skip
+    cp_true = stem.cutting_point(Transform.similarity(R, jnp.array(1.0), _T), true, 10.0)
+    err, length = [], []
+    for extent in (None, _EXTENT):
+        fit = fit_shape_pose(X, init, prior, x_mask=ym, extent=extent)
+        err.append(float(jnp.linalg.norm(stem.cutting_point(fit.transform, fit.model, 10.0)
+                                          - cp_true)))  # fmt: skip
+        length.append(float(fit.model.length))
+    assert err[1] < 3.0 and length[1] == pytest.approx(72.0, abs=3.0)
+    assert err[0] > 2 * err[1] and length[0] > length[1] + 5.0
+
+
+def test_extent_residual_is_the_one_sided_overshoot_of_the_ends():
+    from pepperjax.shapes._joint import _extent_residual
+
+    z = np.array([3.0, 10.0, 40.0, 70.0])
+    q = jnp.asarray(np.stack([np.zeros(4), np.zeros(4), z], -1), jnp.float32)
+    w_hi = np.exp(z / 0.5) / np.exp(z / 0.5).sum()
+    w_lo = np.exp(-z / 0.5) / np.exp(-z / 0.5).sum()
+    hi, lo = float(w_hi @ z), float(w_lo @ z)  # soft ends: 70 and 3 to float precision
+    r = np.asarray(_extent_residual(q, jnp.array(80.0), (1.0, 2.0, 0.5)))
+    np.testing.assert_allclose(r, [(80.0 - hi - 1.0) / 2.0, (lo - 1.0) / 2.0], rtol=1e-5)
+    r = np.asarray(_extent_residual(q, jnp.array(69.0), (1.0, 2.0, 0.5)))  # inside: no cost
+    np.testing.assert_allclose(r, [0.0, (lo - 1.0) / 2.0], rtol=1e-5)
+    assert _extent_residual(q, jnp.array(80.0), None).shape == (0,)
 
 
 @pytest.mark.slow
@@ -260,8 +304,8 @@ class _Objective:
     ``0.5 sum w^2 c^2 log(1 + d^2/c^2) + 0.5 |(z - mu) / sd|^2`` with ``d`` the signed distance
     of ``R^T (x - t)`` to the shape of ``z``; and the cutting point ``delta`` above the top."""
 
-    def __init__(self, X, R0, prior, w, c):
-        self.X, self.R0, self.w, self.c = X, R0, w, c
+    def __init__(self, X, R0, prior, w, c, extent=None):
+        self.X, self.R0, self.w, self.c, self.extent = X, R0, w, c, extent
         self.centre = X.mean(axis=0)
         self.mu, self.sd = np.asarray(prior.mean, float), np.asarray(prior.sd, float)
 
@@ -281,6 +325,13 @@ class _Objective:
         R, t = self.pose(th)
         d = np.asarray(self.shape(th[6:]).signed_distance((self.X - t) @ R))
         data = self.w * np.sign(d) * self.c * np.sqrt(np.log1p((d / self.c) ** 2))
+        if self.extent is not None:  # the ends past the points' softmax-weighted ends
+            margin, sd, tau = self.extent
+            z = ((self.X - t) @ R)[:, 2]
+            e_hi, e_lo = np.exp((z - z.max()) / tau), np.exp((z.min() - z) / tau)
+            hi, lo = e_hi @ z / e_hi.sum(), e_lo @ z / e_lo.sum()
+            gaps = np.array([np.exp(th[8]) - hi, lo]) - margin
+            data = np.concatenate([data, np.maximum(gaps, 0.0) / sd])
         return np.concatenate([data, (th[6:] - self.mu) / self.sd])
 
     def loss(self, th):
@@ -347,11 +398,13 @@ def test_joint_laplace_against_finite_differences_of_the_objective():
                        transform=Transform.similarity(Rf, 1.0, tf),
                        coords=jnp.asarray(z, jnp.float32), loss=jnp.array(0.0),
                        n_steps=jnp.array(0), converged=jnp.array(True))  # fmt: skip
+        ext = _EXTENT if noisy else None  # the optimum: only the surface and the prior
         lap = joint_laplace(X, fit, prior, noise_mm=noise, loss_scale_mm=c, n_eff=n_eff,
-                            n_fit=len(X), delta_mm=delta, delta_sd_mm=delta_sd)  # fmt: skip
+                            n_fit=len(X), delta_mm=delta, delta_sd_mm=delta_sd,
+                            extent=ext)  # fmt: skip
         assert lap.pd and np.all(np.isfinite(lap.theta_cov)) and np.all(np.isfinite(lap.cp_cov))
         with jax.enable_x64(True):
-            obj = _Objective(np.asarray(X, float), Rf, prior, w, c)
+            obj = _Objective(np.asarray(X, float), Rf, prior, w, c, ext)
             theta = np.concatenate([np.zeros(3), (tf - obj.centre) / 10.0, z])
             np.testing.assert_allclose(lap.theta, theta, atol=1e-4)
             if not noisy:  # the optimum: the Hessian of the objective itself

@@ -14,6 +14,12 @@ taper: 0.346      # cross-section scale 1 - taper at the tip, 1 + taper at the s
 noise_mm: 2.0     # point noise of the fit, mm
 loss_scale_mm: 1.5  # Cauchy loss scale, mm (chosen on the development set, seed 1)
 n_eff: 30.0       # effective number of independent cluster points (the prior's weight)
+# extent term: the fitted stem end and tip may not reach more than the margin past the points'
+# soft ends along the axis (one-sided, sd in mm; 0: off). Chosen on the training angle tests
+# (seeds 1-3, 343 fits): it cut the mean error from -26 % to -39 % of the cone's (docs/fruit_models.md).
+extent_margin_mm: 1.0
+extent_sd_mm: 1.0
+tol: 1.0e-3       # Levenberg-Marquardt rtol and atol (1e-4 before: the same errors on training, half the time)
 # posterior=laplace: sd (depth, side, axis of the fruit, mm) of the constant discrepancy term added
 # to the Laplace posterior of pose and shape, and a factor on that posterior's sds. Fitted on the
 # training angle tests through `pepperjax estimate ... posterior=laplace` (seeds 1, 2, 3 with 2, 3,

@@ -17,6 +17,17 @@ prior on the shape coordinates ``z`` (:class:`ShapePrior`). The start is CPD's r
 translation with the prior-mean shape scaled by CPD's scale (for an affine fit, the polar factor
 of ``B`` and ``cbrt |det B|``). Two stages: first the pose and one common scale of the start
 shape (so that the shape does not absorb a pose error of the start), then pose and shape.
+
+Extent term (optional, ``extent = (m, s, tau)``; shipped on in ``model=superellipsoid``). The
+surface term only asks the points to lie on the surface, not the surface to stay near the
+points: a shape longer than the fruit costs nothing where no point sees it, so the length
+(and with it the top, where the cutting point sits) keeps the prior's value when the view shows
+the tip and the sides. In the second stage two one-sided residuals
+``max(0, g - m) / s`` are added, with ``g`` the fitted stem end's height ``length`` above the
+points' soft top and the points' soft bottom above the fitted tip (``0``), along the fitted
+axis in frame F; the soft ends are the means of the points' axial coordinates weighted by
+``softmax(+-z / tau)``.
+
 Solver: optimistix Levenberg-Marquardt; derivatives of the
 solution (e.g. of the cutting point with respect to the points) by the implicit function theorem
 (optimistix's ``ImplicitAdjoint``), so the fit is differentiable end to end.
@@ -159,14 +170,38 @@ def _start(init: Transform) -> tuple[Array, Array, Array]:
 _T_UNIT = 10.0  # translation parameters in cm: comparable steps to the radians and logs
 
 
+def _soft_extremes(z: Array, tau: float) -> tuple[Array, Array]:
+    """Soft maximum and minimum of ``z``: means weighted by ``softmax(+-z / tau)`` (between
+    the mean and the extreme, within about ``tau`` of it for a dense end; smooth)."""
+    hi = jnp.sum(jax.nn.softmax(z / tau) * z)
+    lo = jnp.sum(jax.nn.softmax(-z / tau) * z)
+    return hi, lo
+
+
+def _extent_residual(q: Array, length: Array, ext: tuple | None) -> Array:
+    """The fitted ends beyond the points' ends along the axis (frame F, one-sided): the stem
+    end ``length`` above the points' soft top and the tip ``0`` below their soft bottom, each
+    less a margin, over a scale (``ext = (margin_mm, sd_mm, tau_mm)``; None: no term)."""
+    if ext is None:
+        return jnp.zeros(0, q.dtype)
+    margin, sd, tau = ext
+    hi, lo = _soft_extremes(q[:, 2], tau)
+    gaps = jnp.stack([length - hi, lo]) - margin
+    return jnp.maximum(gaps, 0.0) / sd
+
+
 def _residuals(theta: Array, args: tuple) -> tuple[Array, Array]:
-    X, R0, prior, w, c = args  # X: points relative to their centroid
+    X, R0, prior, w, c = args[:5]  # X: points relative to their centroid
+    ext = args[5] if len(args) > 5 else None
     R = R0 @ rodrigues_to_matrix(theta[:3])
     t = _T_UNIT * theta[3:6]
     model = shape_from_coords(theta[6:])
     q = (X - t) @ R  # rows R^T (x - t)
     d = jax.vmap(model._signed_one)(q)
-    return w * _cauchy_residual(d, c), prior.residual(theta[6:])
+    data = w * _cauchy_residual(d, c)
+    if ext is not None:
+        data = jnp.concatenate([data, _extent_residual(q, model.length, ext)])
+    return data, prior.residual(theta[6:])
 
 
 _SCALE_DIRS = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)  # a common scale moves log a, log b, log L
@@ -174,9 +209,9 @@ _SCALE_DIRS = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)  # a common scale moves log a, log 
 
 def _residuals_pose(theta: Array, args: tuple) -> tuple[Array, Array]:
     """Stage 1: pose and one common scale of the start shape (``theta[6]``, a log scale)."""
-    X, R0, prior, w, c, z0 = args
+    X, R0, prior, w, c, z0, ext = args
     z = z0 + theta[6] * jnp.asarray(_SCALE_DIRS, theta.dtype)
-    return _residuals(jnp.concatenate([theta[:6], z]), (X, R0, prior, w, c))
+    return _residuals(jnp.concatenate([theta[:6], z]), (X, R0, prior, w, c, ext))
 
 
 def _spread(X: Array, mask: Array, k: int) -> tuple[Array, Array]:
@@ -196,7 +231,8 @@ def _no_grad(tree):
 
 
 @eqx.filter_jit
-def _fit(X, mask, init, prior, noise_mm, loss_scale_mm, n_eff, rtol, atol, max_steps, n_fit):
+def _fit(X, mask, init, prior, noise_mm, loss_scale_mm, n_eff, rtol, atol, max_steps, n_fit,
+         ext=None, ext_stage1=False):
     R0, t0, log_s = _start(init)
     Xs, n_valid = _spread(X, mask, n_fit)
     centre = jnp.mean(Xs, axis=0)
@@ -205,7 +241,7 @@ def _fit(X, mask, init, prior, noise_mm, loss_scale_mm, n_eff, rtol, atol, max_s
         [jnp.zeros(3, X.dtype), ((t0 - centre) / _T_UNIT).astype(X.dtype), z0.astype(X.dtype)]
     )
     w = jnp.sqrt(n_eff / n_fit) / noise_mm
-    args = (Xs - centre, R0, prior, w, loss_scale_mm)
+    args = (Xs - centre, R0, prior, w, loss_scale_mm, ext)
     solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
     # stage 1: pose and scale with the prior's shape (the shape must not absorb a pose error
     # of the start), stage 2: pose and shape
@@ -215,7 +251,8 @@ def _fit(X, mask, init, prior, noise_mm, loss_scale_mm, n_eff, rtol, atol, max_s
     sol1 = optx.least_squares(
         _residuals_pose, solver,
         jax.lax.stop_gradient(jnp.concatenate([theta0[:6], jnp.zeros(1, X.dtype)])),
-        args=_no_grad((*args, z0)), max_steps=max_steps, throw=False,
+        args=(*_no_grad((*args[:5], z0)), ext if ext_stage1 else None), max_steps=max_steps,
+        throw=False,
     )
     theta1 = jnp.concatenate(
         [sol1.value[:6], z0 + sol1.value[6] * jnp.asarray(_SCALE_DIRS, X.dtype)]
@@ -253,6 +290,8 @@ def fit_shape_pose(
     atol: float = 1e-4,
     max_steps: int = 50,
     n_fit: int = 512,
+    extent: tuple[float, float, float] | None = None,
+    extent_stage1: bool = False,
 ) -> JointFit:
     """Fit a superellipsoid's shape and pose to surface points (module docstring).
 
@@ -272,6 +311,10 @@ def fit_shape_pose(
         Levenberg-Marquardt tolerances and step limit (static).
     n_fit : int
         Points the fit uses (static): that many valid points evenly spread over ``X``'s rows.
+    extent : (margin_mm, sd_mm, tau_mm), optional
+        The extent term of the second stage (module docstring; None: off).
+    extent_stage1 : bool
+        Also in the first stage (pose and common scale).
 
     Returns
     -------
@@ -295,5 +338,6 @@ def fit_shape_pose(
     prior = jax.tree.map(lambda a: jnp.asarray(a, dt), prior)
     init = jax.tree.map(lambda a: jnp.asarray(a, dt), init)
     return _fit(X, mask, init, prior, jnp.asarray(noise_mm, dt), float(loss_scale_mm),
-                jnp.asarray(n_eff, dt), float(rtol), float(atol), int(max_steps), int(n_fit))
+                jnp.asarray(n_eff, dt), float(rtol), float(atol), int(max_steps), int(n_fit),
+                None if extent is None else tuple(float(v) for v in extent), bool(extent_stage1))
 

@@ -65,6 +65,11 @@ class JointSuperellipsoid(eqx.Module):
     posterior_scale : float
         Factor on the Laplace posterior's standard deviations in :meth:`stem_posterior` (the
         fit's ``n_eff`` is an accuracy setting, not a calibrated one; fitted on training sets).
+    extent : (margin_mm, sd_mm, tau_mm) or None
+        The fit's extent term (:func:`pepperjax.shapes.fit_shape_pose`): the fitted ends may
+        not reach past the points' soft ends along the axis by more than the margin.
+    tol : float
+        The fit's Levenberg-Marquardt ``rtol`` and ``atol``.
     """
 
     prior: ShapePrior
@@ -73,6 +78,8 @@ class JointSuperellipsoid(eqx.Module):
     n_eff: float = eqx.field(static=True, default=30.0)
     discrepancy_mm: tuple[float, float, float] = eqx.field(static=True, default=(0.0, 0.0, 0.0))
     posterior_scale: float = eqx.field(static=True, default=1.0)
+    extent: tuple[float, float, float] | None = eqx.field(static=True, default=None)
+    tol: float = eqx.field(static=True, default=1e-4)
 
     @property
     def mean(self) -> Superellipsoid:
@@ -115,6 +122,7 @@ class JointSuperellipsoid(eqx.Module):
         fit = fit_shape_pose(
             X, transform, self.prior, x_mask=mask,
             noise_mm=self.noise_mm, loss_scale_mm=self.loss_scale_mm, n_eff=self.n_eff,
+            extent=self.extent, rtol=self.tol, atol=self.tol,
         )  # fmt: skip
         return fit, X, mask
 
@@ -141,7 +149,7 @@ class JointSuperellipsoid(eqx.Module):
         fit, X, mask = self.refine_fit(transform, points)
         return joint_laplace(X, fit, self.prior, x_mask=mask, noise_mm=self.noise_mm,
                              loss_scale_mm=self.loss_scale_mm, n_eff=self.n_eff,
-                             delta_mm=delta_mm, delta_sd_mm=delta_sd_mm)
+                             delta_mm=delta_mm, delta_sd_mm=delta_sd_mm, extent=self.extent)
 
     def stem_posterior(self, estimate: Any, settings: Any, *, platform: Any = None) -> Any:
         """The ``posterior=laplace`` result (:class:`pepperjax.posterior.StemPosterior`) of a
@@ -189,13 +197,17 @@ def superellipsoid_model(
     n_eff: float = 30.0,
     discrepancy_mm: Sequence[float] = (0.0, 0.0, 0.0),
     posterior_scale: float = 1.0,
+    extent_margin_mm: float = 2.0,
+    extent_sd_mm: float = 0.0,
+    tol: float = 1e-4,
 ) -> JointSuperellipsoid:
     """A :class:`JointSuperellipsoid` from flat settings (the ``model=superellipsoid`` config).
 
     Defaults of the fit chosen on the development set (angle test seed 1, docs/fruit_models.md).
     Shape values left None take :data:`TWIN_PRIOR`'s mean; ``sd_size`` (of ``log a, log b,
     log length``) and ``sd_shape`` (of the exponents' and taper's coordinates) override its
-    spread.
+    spread. ``extent_sd_mm`` > 0 turns on the fit's extent term (margin ``extent_margin_mm``,
+    soft ends over 1 mm; 0: off); ``tol`` the fit's ``rtol`` and ``atol``.
     """
     given = {"a": a, "b": b, "length": length, "e1": e1, "e2": e2, "taper": taper}
     base = TWIN_PRIOR.model
@@ -212,8 +224,15 @@ def superellipsoid_model(
         raise InputError("discrepancy_mm", discrepancy_mm, "expected 3 finite values >= 0 (mm)")
     if not (np.isfinite(posterior_scale) and posterior_scale > 0):
         raise InputError("posterior_scale", posterior_scale, "must be a positive finite number")
+    for name, v in (("extent_margin_mm", extent_margin_mm), ("extent_sd_mm", extent_sd_mm)):
+        if not (np.isfinite(v) and v >= 0):
+            raise InputError(name, v, "must be a finite number >= 0 (mm)")
+    extent = (float(extent_margin_mm), float(extent_sd_mm), 1.0) if extent_sd_mm > 0 else None
+    if not (np.isfinite(tol) and tol > 0):
+        raise InputError("tol", tol, "must be a positive finite number")
     return JointSuperellipsoid(ShapePrior(mean, jnp.asarray(sd)), float(noise_mm),
-                               float(loss_scale_mm), float(n_eff), disc, float(posterior_scale))
+                               float(loss_scale_mm), float(n_eff), disc, float(posterior_scale),
+                               extent, float(tol))
 
 
 def fruit_surface_samples(fruit: Any, spacing_mm: float = 1.5, n_max: int = 3000,

@@ -51,11 +51,12 @@ class JointLaplace(NamedTuple):
 
 
 @eqx.filter_jit
-def _core(X, mask, R0, t, coords, prior, noise_mm, loss_scale_mm, n_eff, n_fit, delta):
+def _core(X, mask, R0, t, coords, prior, noise_mm, loss_scale_mm, n_eff, n_fit, delta,
+          extent=None):
     Xs, _ = _spread(X, mask, n_fit)
     centre = jnp.mean(Xs, axis=0)
     w = jnp.sqrt(n_eff / n_fit) / noise_mm
-    args = (Xs - centre, R0, prior, w, loss_scale_mm)
+    args = (Xs - centre, R0, prior, w, loss_scale_mm, extent)
     theta = jnp.concatenate([jnp.zeros(3, X.dtype), (t - centre) / _T_UNIT, coords])
 
     def res(th):
@@ -83,6 +84,7 @@ def joint_laplace(
     n_fit: int = 512,
     delta_mm: float = 10.0,
     delta_sd_mm: float = 0.0,
+    extent: tuple[float, float, float] | None = None,
 ) -> JointLaplace:
     """Laplace posterior (module docstring) of a :func:`fit_shape_pose` result ``fit``.
 
@@ -98,6 +100,7 @@ def joint_laplace(
         X, mask, jnp.asarray(fit.transform.R, dt), jnp.asarray(fit.transform.t, dt),
         jnp.asarray(fit.coords, dt), prior, jnp.asarray(noise_mm, dt), float(loss_scale_mm),
         jnp.asarray(n_eff, dt), int(n_fit), float(delta_mm),  # static: cutting_point's float
+        None if extent is None else tuple(float(v) for v in extent),
     )  # fmt: skip
     H = np.asarray(H, float)
     H = 0.5 * (H + H.T)
