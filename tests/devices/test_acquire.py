@@ -99,7 +99,8 @@ def test_kill_9_leaves_a_dataset_whose_complete_files_estimate(tmp_path):
 
     from pepperjax_apps.cli import main
 
-    assert main(["estimate", f"dataset.path={out}", "progress=false",
+    # the small grid of the other end-to-end tests (tests/test_cli.py): their compiled programs
+    assert main(["estimate", f"dataset.path={out}", "progress=false", "model.grid=20",
                  f"hydra.run.dir={tmp_path / 'e'}"]) == 0  # fmt: skip
     import pandas as pd
 
