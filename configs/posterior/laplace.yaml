@@ -2,7 +2,7 @@
 # Laplace()), used by `pepperjax estimate posterior=laplace` (columns cp_cov_*,
 # p_capture, needs_touch_check). method: the strategy, built from its _target_.
 # Fitted for the IDEAL rig profile (the twin without the real rig's systematic errors; for
-# rig=thesis use posterior=laplace_thesis, fitted earlier with t tails), with the default target
+# rig=thesis use posterior=laplace_thesis, fitted on thesis-rig scenes), with the default target
 # pick vision.target=registered (commit a565860). The discrepancy and the touch-check rule (per
 # CPD method) were fitted on training greenhouse scenes (seeds 101, 102, 103, 104, 105; 55, 60, 60, 60, 60 targets,
 # 290 fitted rows per CPD method) and checked on held-out ones (seeds 201, 202, 203; 50, 38 and 60
