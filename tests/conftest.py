@@ -8,8 +8,8 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MPLBACKEND", "Agg")
 # Compiled programs are shared between the xdist workers and the apps' subprocesses (and kept for
 # the next run). Every program, however quick to compile: the second worker and each subprocess
-# then skip the small ones too (measured on 9 of the slowest files, 2 workers, cold cache: 4 %
-# less CPU than with a 0.5 s threshold).
+# then skip the small ones too (9 of the slowest files, 2 workers, cold cache, two pairs against a
+# 0.5 s threshold: -4.0 % and -3.7 % CPU, about the spread of two equal runs: docs/speed.md).
 os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR",
     os.path.join(os.path.expanduser("~"), ".cache", "pepperjax", "jax-tests"),
