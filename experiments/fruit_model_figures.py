@@ -20,9 +20,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from pepperjax import pipeline
-from pepperjax.config import configured_dataset
-from pepperjax.models import TruncatedCone
-from pepperjax.shapes import superellipsoid_model
+from pepperjax.config import compose, configured_dataset, pipeline_config, to_plain
 
 POSES = ((-45, -45), (-45, 45), (45, -45), (45, 45))
 
@@ -45,9 +43,10 @@ def main(seed: int = 5, n_fruits: int = 3, fruit: int = 0,
         key = (round(float(md["alpha_deg"])), round(float(md["beta_deg"])))
         if key in POSES and int(md.get("fruit_id", -1)) == fruit:
             ms[key] = m
-    cone_cfg = pipeline.PipelineConfig(model=TruncatedCone(), cpd=pipeline.CPDParams("rigid"))
-    se = superellipsoid_model()
-    se_cfg = pipeline.PipelineConfig(model=se, cpd=pipeline.CPDParams("rigid"))
+    # the app's settings: `pepperjax estimate model=cone|superellipsoid cpd.method=rigid`
+    cone_cfg, se_cfg = (pipeline_config(to_plain(compose("estimate", [
+        f"model={name}", "rig=ideal", "cpd.method=rigid"]))) for name in ("cone", "superellipsoid"))
+    cone, se = cone_cfg.model, se_cfg.model
     fig, axes = plt.subplots(2, len(POSES), figsize=(4.2 * len(POSES), 8.4))
     for j, key in enumerate(POSES):
         m = ms.get(key)
@@ -58,7 +57,7 @@ def main(seed: int = 5, n_fruits: int = 3, fruit: int = 0,
         P = np.asarray(es.points)
         fits = []
         if ec.fitted:
-            fits.append(("cone (rigid)", _surface(TruncatedCone(), ec.result.transform), ec,
+            fits.append(("cone (rigid)", _surface(cone, ec.result.transform), ec,
                          "tab:orange"))
         if es.fitted:
             model, T = se.refine(es.result.transform, es.points)
