@@ -41,6 +41,7 @@ import numpy as np
 from . import cloud, cpd, stem, vision
 from ._errors import InputError
 from ._status import FITTED, Status
+from .cpd._multires import check_schedule
 from .models import TruncatedCone
 
 __all__ = [
@@ -119,10 +120,7 @@ class CPDParams:
     coarse_iter: int = 0
 
     def __post_init__(self):
-        for name, lo in (("coarse_stride", 1), ("coarse_iter", 0)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
-                raise InputError(name, v, f"expected an int >= {lo}")
+        check_schedule(self.coarse_stride, self.coarse_iter, ("coarse_stride", "coarse_iter"))
 
     @property
     def coarse_to_fine(self) -> bool:

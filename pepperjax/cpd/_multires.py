@@ -50,6 +50,16 @@ def _subset(P, mask, stride: int):
     return P[idx], jnp.asarray(np.arange(size) < nv)
 
 
+def check_schedule(
+    stride: Any, coarse_iter: Any, names: tuple[str, str] = ("stride", "coarse_iter")
+) -> None:
+    """A coarse-to-fine schedule's ``stride`` (an int >= 1) and ``coarse_iter`` (an int >= 0);
+    an :class:`InputError` naming ``names[0]`` / ``names[1]`` otherwise."""
+    for name, v, lo in ((names[0], stride, 1), (names[1], coarse_iter, 0)):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
+            raise InputError(name, v, f"expected an int >= {lo}")
+
+
 def register_coarse_to_fine(
     X: ArrayLike,
     Y: ArrayLike,
@@ -79,9 +89,7 @@ def register_coarse_to_fine(
     CPDResult
         The composed transform, the fine stage's ``sigma2``/status, ``n_iter`` of both stages.
     """
-    for name, v, lo in (("stride", stride, 1), ("coarse_iter", coarse_iter, 0)):
-        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
-            raise InputError(name, v, f"expected an int >= {lo}")
+    check_schedule(stride, coarse_iter)
     coarse_iter = min(int(coarse_iter), int(max_iter))
     if coarse_iter == 0:
         return register(X, Y, method, max_iter=max_iter, x_mask=x_mask, y_mask=y_mask,
