@@ -41,7 +41,7 @@ def _same(a, b):
 def _op_by_op(scene, o, d, blk, chunk, max_dist=1500.0):
     """The previous sorted-block path step by step in NumPy around the same compiled marcher."""
     args = (jnp.float32(max_dist), 96, 0.01, (2, 4, 2))
-    perm = np.asarray(world._coherent_order(jnp.asarray(o), jnp.asarray(d)))
+    perm = np.argsort(np.asarray(world._morton_code(jnp.asarray(o), jnp.asarray(d))), kind="stable")
     os_, ds = o[perm], d[perm]
     n = len(o)
     pad = -n % blk

@@ -309,11 +309,10 @@ class Scene(eqx.Module):
         # and end together), packed into fixed-size blocks (one compiled program serves every
         # ray count); a ray's hit is the same bits whatever its chunk companions.
         idx = np.flatnonzero(np.asarray(_may_hit(self, o, d, max_dist)))
-        t_all = np.full(n, np.inf, np.float32)
-        hit_all = np.zeros(n, bool)
-        kind_all = np.zeros(n, np.int32)
-        index_all = np.full(n, -1, np.int32)
-        normal_all = np.zeros((n, 3), np.float32)
+        out = Hit(  # the no-hit values
+            np.full(n, np.inf, np.float32), np.zeros(n, bool), np.zeros(n, np.int32),
+            np.full(n, -1, np.int32), np.zeros((n, 3), np.float32),
+        )  # fmt: skip
         if idx.size:
             o_np, d_np = np.asarray(o), np.asarray(d)
             code = np.asarray(_morton_code(o, d))  # all rays: one compiled shape per ray count
@@ -326,12 +325,9 @@ class Scene(eqx.Module):
                 pad_d = np.tile(np.float32([[0.0, 0.0, 1.0]]), (blk - m, 1))
                 db = np.concatenate([d_np[sel], pad_d])
                 h = _raycast(self, jnp.asarray(ob), jnp.asarray(db), *args, chunk)
-                t_all[sel] = np.asarray(h.t)[:m]
-                hit_all[sel] = np.asarray(h.hit)[:m]
-                kind_all[sel] = np.asarray(h.kind)[:m]
-                index_all[sel] = np.asarray(h.index)[:m]
-                normal_all[sel] = np.asarray(h.normal)[:m]
-        return Hit(*(jnp.asarray(x) for x in (t_all, hit_all, kind_all, index_all, normal_all)))
+                for dst, src in zip(out, h, strict=True):
+                    dst[sel] = np.asarray(src)[:m]
+        return Hit(*(jnp.asarray(x) for x in out))
 
     def only(
         self, fruits: Sequence[int] = (), leaves: Sequence[int] = (), stems: Sequence[int] = ()
@@ -375,12 +371,6 @@ def _morton_code(o: Array, d: Array) -> Array:
     lo, hi = q.min(axis=0), q.max(axis=0)
     g = jnp.clip((q - lo) / jnp.maximum(hi - lo, 1e-6) * 1023.0, 0, 1023).astype(jnp.uint32)
     return _spread_bits(g[:, 0]) | (_spread_bits(g[:, 1]) << 1) | (_spread_bits(g[:, 2]) << 2)
-
-
-@jax.jit
-def _coherent_order(o: Array, d: Array) -> Array:
-    """Ray order along a 3D Morton curve of ``o + 500 d``."""
-    return jnp.argsort(_morton_code(o, d))
 
 
 def _line_segment_dist(o, d, a, b):
