@@ -40,7 +40,7 @@ def _dataset(section: Any, cache_dir: str, prof: profiles.RigProfile) -> Path:
         angles_deg=[float(a) for a in section.angles_deg],
         cache_dir=cache_dir,
         log=log.info,
-        **profiles.dataset_options(prof),
+        **profiles.dataset_options(prof, scene="angle_test"),
     )
 
 

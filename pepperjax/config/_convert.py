@@ -274,13 +274,16 @@ def dataset_path(
     angles = section.get("angles_deg")
     weights = section.get("type_weights")  # greenhouse only; absent/null: the scene default
     extra = {} if weights is None else {"type_weights": [float(w) for w in weights]}
+    name = str(_get(section, "name", "dataset"))
     return builtin_dataset(
-        str(_get(section, "name", "dataset")),
+        name,
         seed=_num("dataset", "seed", _get(section, "seed", "dataset"), int),
         n_fruits=_num("dataset", "n_fruits", _get(section, "n_fruits", "dataset"), int, 1),
         angles_deg=None if angles is None else [float(a) for a in angles],
         cache_dir=str(_get(section, "cache_dir", "dataset")),
         log=log,
-        **profiles.dataset_options(profiles.from_config(None if rig is None else dict(rig))),
+        **profiles.dataset_options(
+            profiles.from_config(None if rig is None else dict(rig)), scene=name
+        ),
         **extra,
     )

@@ -34,6 +34,7 @@ import numpy as np
 from .._errors import InputError
 
 __all__ = [
+    "GREENHOUSE_ONLY_SOURCES",
     "IDEAL",
     "PROFILES",
     "RIGID_MOTION_SOURCES",
@@ -107,6 +108,11 @@ class RigProfile:
         flatter cross-sections with shoulders, a larger calyx end).
     irregular_fraction : float
         Share of strongly irregular fruits (bent, one-sided) in the bell family.
+    greenhouse_scan_sd_mm : float
+        Greenhouse scenes only: std of the scan window's offset from its registered place, drawn
+        per scene (the greenhouse test's slider was positioned by hand, by eye, thesis §3.3.3);
+        the slices' recorded heights are the true ones, so only the part of the fruit scanned
+        changes.
     truth : {"exact", "nominal"}
         Default evaluation truth: ``exact`` (the fruit's own cutting point) or ``nominal``
         (eq. 3-25 from the set angles and hand-measured links, as the thesis).
@@ -144,6 +150,7 @@ class RigProfile:
     mount_shift_sd_mm: float = 0.0
     fruit_shapes: str = "piman"
     irregular_fraction: float = 0.0
+    greenhouse_scan_sd_mm: float = 0.0
     truth: str = "exact"
     stem_definition: str = "axis"
     sources: Mapping[str, str] = field(default_factory=dict, compare=False, hash=False)
@@ -273,6 +280,10 @@ class RigProfile:
         raise InputError("rig", rig, "expected a profile name, a mapping or a RigProfile")
 
 
+#: Sources only the greenhouse scenes read, with their defaults: an angle-test dataset's cache key
+#: leaves them out, a greenhouse key names them only when they differ from the default.
+GREENHOUSE_ONLY_SOURCES: dict[str, float] = {"greenhouse_scan_sd_mm": 0.0}
+
 #: Sources that move the fruit rigidly with respect to the sensor (or all ranges by a constant):
 #: the estimate follows them, so they can be applied to signed errors post hoc.
 RIGID_MOTION_SOURCES = (
@@ -372,12 +383,17 @@ def from_config(rig: Mapping[str, Any] | None) -> RigProfile:
     return prof.with_values(**values) if values else prof
 
 
-def dataset_options(rig: RigProfile) -> dict[str, Any]:
-    """Keyword options of :func:`pepperjax.sim.builtin.builtin_dataset` for a profile: none for
-    the ideal rig (old caches stay valid), else ``rig`` with every value (so that a changed
-    profile never reuses an old cache)."""
+def dataset_options(rig: RigProfile, scene: str = "greenhouse") -> dict[str, Any]:
+    """Keyword options of :func:`pepperjax.sim.builtin.builtin_dataset` for a profile and a
+    built-in ``scene`` (``"angle_test"`` or ``"greenhouse"``): none for the ideal rig (old caches
+    stay valid), else ``rig`` with every value the scene reads (so that a changed profile never
+    reuses an old cache); :data:`GREENHOUSE_ONLY_SOURCES` enter a greenhouse key only when they
+    differ from their defaults."""
     if rig.is_ideal:
         return {}
     d = rig.as_dict()
     d.pop("sources")
+    for k, default in GREENHOUSE_ONLY_SOURCES.items():
+        if scene != "greenhouse" or d[k] == default:
+            d.pop(k)
     return {"rig": d}

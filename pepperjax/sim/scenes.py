@@ -103,6 +103,7 @@ def measure(
     errors: _lidar.RangeErrors | None = None,
     bias_mm: float = 0.0,
     slider_sd_mm: float = 0.0,
+    scan_shift_mm: float = 0.0,
 ) -> dict[str, Any] | None:
     """Run the protocol on fruit ``target`` of ``scene``; None if it was never registered.
 
@@ -125,6 +126,8 @@ def measure(
     slider_sd_mm : float
         Random slider positioning error per stop: frames and slices are taken at the
         commanded height plus it; the returned heights are the commanded ones.
+    scan_shift_mm : float
+        The slices are taken this much above their registered place (and recorded there).
 
     Returns
     -------
@@ -188,7 +191,7 @@ def measure(
     _, H, fr, centroid = best
     frames = [(fh, im) for fh, im in frames if fh < H]
     c_scan = c_off if scan_offset_mm is None else float(scan_offset_mm)
-    heights = H + c_scan + protocol.slice_offsets
+    heights = H + c_scan + float(scan_shift_mm) + protocol.slice_offsets
     if errors is None and not slider_sd_mm:
         raw = _lidar.scan_many(scene, heights, key=k_lidar, spec=spec)
     else:
@@ -747,10 +750,13 @@ def _greenhouse_worker(tasks: list[dict], common: dict) -> list[dict]:
                                                   cfl_true)  # fmt: skip
                 centre_z = float((target.tip + 0.5 * target.length * target.axis)[2])
                 err = _rig_draws(rig, common["seed"], i, attempt)
+                kw = _measure_kw(rig, err, cfl_true)
+                if rig.greenhouse_scan_sd_mm:  # own generator: the other draws stay as they were
+                    z = np.random.default_rng([int(common["seed"]), i, attempt, 95])
+                    kw["scan_shift_mm"] = float(rig.greenhouse_scan_sd_mm * z.standard_normal())
                 res = measure(
                     scene, 0, key=jax.random.fold_in(k, 2), camera=camera, camera_from_lidar=cfl,
-                    spec=spec, protocol=proto, centre_z_mm=centre_z,
-                    **_measure_kw(rig, err, cfl_true),
+                    spec=spec, protocol=proto, centre_z_mm=centre_z, **kw,
                 )  # fmt: skip
                 if res is not None:
                     break
@@ -771,6 +777,8 @@ def _greenhouse_worker(tasks: list[dict], common: dict) -> list[dict]:
                         np.asarray(cfl_true[1]).tolist(),
                     ],
                 )
+                if "scan_shift_mm" in kw:
+                    rig_md["scan_shift_mm"] = kw["scan_shift_mm"]
             metadata = dict(
                 rig="pepperjax.sim prototype II",
                 scenario="greenhouse",

@@ -59,6 +59,20 @@ def test_profiles_know_their_sources():
     assert profiles.RigProfile.coerce(sim.as_dict()) == sim  # what the dataset cache stores
 
 
+def test_greenhouse_only_sources_stay_out_of_the_angle_test_key():
+    thesis, wide = profiles.THESIS, profiles.THESIS.with_values(greenhouse_scan_sd_mm=5.0)
+    opts = profiles.dataset_options
+    # the angle test reads none of them; a greenhouse key names one only off its default
+    assert opts(wide, scene="angle_test") == opts(thesis, scene="angle_test")
+    assert "greenhouse_scan_sd_mm" not in opts(thesis, scene="angle_test")["rig"]
+    assert opts(wide)["rig"]["greenhouse_scan_sd_mm"] == 5.0
+    assert opts(wide.with_values(greenhouse_scan_sd_mm=0.0))["rig"] == {
+        k: v for k, v in opts(wide)["rig"].items() if k != "greenhouse_scan_sd_mm"
+    }
+    with pytest.raises(InputError, match="greenhouse_scan_sd_mm"):
+        thesis.with_values(greenhouse_scan_sd_mm=-1.0)
+
+
 def _fruit_scene(x=400.0) -> Scene:
     f = Fruit(r_tip=10.0, r_top=20.0, length=85.0, t=[x, 0.0, -40.0])
     return Scene.build([f])

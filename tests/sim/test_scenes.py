@@ -44,6 +44,19 @@ def test_protocol_registers_and_slices_around_the_fruit():
     assert ((r >= 20) & (r < 700)).sum() > 100
 
 
+def test_a_scan_shift_moves_the_slices_not_the_registration():
+    cam = Camera.thesis().scaled(0.125)
+    f, info = rig.mount_fruit(lab_set()[1], 15, -30)
+    scene = Scene.build([f], stems=scenes._platform_links(info["joints_M"], np.asarray(f.tip)))
+    cz = float((f.tip + 0.5 * f.length * f.axis)[2])
+    kw = dict(key=jax.random.key(0), camera=cam, centre_z_mm=cz)
+    a = scenes.measure(scene, 0, **kw)
+    b = scenes.measure(scene, 0, scan_shift_mm=-7.5, **kw)
+    assert a["image_height_mm"] == b["image_height_mm"]
+    np.testing.assert_array_equal(a["image"], b["image"])
+    np.testing.assert_allclose(b["heights_mm"], a["heights_mm"] - 7.5)
+
+
 def test_angle_test_is_deterministic_and_complete(tmp_path):
     kw = dict(seed=3, n_fruits=1, angles_deg=(0, 45), camera_scale=0.125, n_jobs=1,
               progress=False)  # fmt: skip
