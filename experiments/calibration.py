@@ -31,7 +31,7 @@ __all__ = ["run"]
 def _table(path: Path, name: str, cfg: Any, c: Any, method: Any, cache: Path) -> pd.DataFrame:
     from pepperjax import io
     from pepperjax.config import to_plain
-    from pepperjax.posterior import ModelOptions, StemPrior, calibration
+    from pepperjax.posterior import FEATURES, ModelOptions, StemPrior, calibration
 
     sections = {k: to_plain(cfg[k]) for k in ("vision", "cloud", "model", "cpd")}
     for k, off in (("coarse_stride", 1), ("coarse_iter", 0)):  # exact EM: keys of before
@@ -40,7 +40,8 @@ def _table(path: Path, name: str, cfg: Any, c: Any, method: Any, cache: Path) ->
     key = json.dumps(
         sections
         | {"path": str(path), "methods": list(c.cpd_methods), "posterior": repr(method),
-           "options": to_plain(c.options), "prior": to_plain(c.prior)}
+           "options": to_plain(c.options), "prior": to_plain(c.prior),
+           "features": list(FEATURES)}
         | ({} if str(c.get("rig", "ideal")) == "ideal" else {"rig": str(c.rig)}),
         sort_keys=True, default=str,
     )  # fmt: skip

@@ -37,6 +37,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
+from scipy import ndimage
 
 from . import cloud, cpd, stem, vision
 from ._errors import InputError
@@ -55,7 +56,9 @@ __all__ = [
     "estimate_batch",
     "prepare",
     "registered_centroid",
+    "scene_checks",
 ]
+
 
 @dataclass(frozen=True)
 class CloudParams:
@@ -175,9 +178,11 @@ class PoseEstimate:
 
     ``cutting_point``, ``top_centre``, ``axis`` and the angles are None unless ``status`` is in
     :data:`FITTED`. ``points`` holds the cluster points that were gridded (the posterior uses them),
-    ``target`` the gridded target surface and its mask. ``timings_s`` has one entry per stage (run
-    time, JAX compilation excluded) and ``compile`` (the tracing and compilation this measurement
-    triggered: first shapes of a process only).
+    ``target`` the gridded target surface and its mask. ``free_top`` and ``seg_cover`` check the
+    fitted model against the rest of the scene (:func:`scene_checks`; NaN when not fitted).
+    ``timings_s`` has one entry per stage (run time, JAX compilation excluded; the scene checks
+    count to ``stem``) and ``compile`` (the tracing and compilation this measurement triggered:
+    first shapes of a process only).
     """
 
     measurement_id: str
@@ -199,6 +204,8 @@ class PoseEstimate:
     points: np.ndarray | None = None
     target: tuple[np.ndarray, np.ndarray] | None = None
     bbox: tuple[int, int, int, int] | None = None
+    free_top: float = float("nan")
+    seg_cover: float = float("nan")
     timings_s: dict[str, float] = field(default_factory=dict)
     error_trace: str = ""  # for status "error": the traceback of the exception
 
@@ -215,6 +222,7 @@ class _Prepared:
     estimate: PoseEstimate
     X: np.ndarray | None = None
     x_mask: np.ndarray | None = None
+    scene: tuple[Any, np.ndarray] | None = None  # (measurement, target mask): scene_checks
 
 
 _COMPILE_S = [0.0]  # seconds JAX has spent tracing and compiling in this process
@@ -329,7 +337,7 @@ def prepare(measurement: Any, cfg: PipelineConfig, method: str | None = None) ->
             est.status, est.reason = Status.NO_POINTS, "gridded surface is (nearly) empty"
             return _Prepared(est)
         est.target = (X, x_mask)
-        return _Prepared(est, X, x_mask)
+        return _Prepared(est, X, x_mask, (m, np.asarray(target.mask, bool)))
     except Exception as exc:  # one bad measurement never stops a run
         est.status = Status.ERROR
         est.reason = f"{type(exc).__name__}: {exc}"
@@ -361,7 +369,69 @@ def _equalize(X, x_mask, Y, y_mask, cfg: PipelineConfig, key_id: str):
     return cloud.equalize(X, x_mask, np.asarray(Y), np.asarray(y_mask), rng=rng, mode="delete")
 
 
-def _finish(est: PoseEstimate, result: Any, cfg: PipelineConfig, clock: _Clock) -> PoseEstimate:
+_TOP_SHARE = 0.3  # the model's top (stem end) share of its length that free_top looks at
+_FREE_MM = 10.0  # a beam returning this far beyond the model's surface saw through it
+_CHECK_GRID = 24
+
+
+def scene_checks(fit: Any, model: Any, measurement: Any, mask: np.ndarray) -> tuple[float, float]:
+    """Two checks of a fitted model against what the measurement saw besides the cluster.
+
+    The model's visible-half lattice (``model.grid(24)``, the model frame's ``z`` along the axis,
+    the stem end at its top) is carried into frame M by ``fit`` (a
+    :class:`~pepperjax.geometry.Transform`, model -> M).
+
+    Returns
+    -------
+    free_top : float
+        Share of the lattice's top 30 % (of the axis span) that the LIDAR saw through: the beam of
+        the nearest slice (within one slice spacing in height) and the nearest beam angle returned
+        more than 10 mm beyond the point's range, or nothing. A fit to an occluding leaf or to a
+        part of the fruit places the top where the scene is empty. NaN if no point was scanned.
+    seg_cover : float
+        Share of the target segment's pixels (``mask``, the registration image) covered by the
+        lattice's image footprint (its projected nodes dilated by their median spacing): a fit
+        that explains only a part of the segment (another object in it) covers little.
+    """
+    Y, ym = model.grid(_CHECK_GRID)
+    Y = np.asarray(Y, float)[np.asarray(ym, bool)]
+    P = np.asarray(fit.apply(Y), float)
+    m = measurement
+    # free space along the LIDAR's beams (frame M: r cos theta, r sin theta, slider height)
+    ranges = np.asarray(m.ranges_mm, float)
+    angles = np.asarray(m.angles_rad, float)
+    heights = np.asarray(m.heights_mm, float)
+    top = Y[:, 2] >= Y[:, 2].min() + (1.0 - _TOP_SHARE) * np.ptp(Y[:, 2])
+    s = np.abs(P[:, 2, None] - heights[None]).argmin(axis=1)
+    spacing = float(np.median(np.diff(np.sort(heights)))) if len(heights) > 1 else np.inf
+    b = np.abs(np.arctan2(P[:, 1], P[:, 0])[:, None] - angles[None]).argmin(axis=1)
+    r_model = np.hypot(P[:, 0], P[:, 1])
+    r_seen = ranges[s, b]
+    scanned = top & (np.abs(P[:, 2] - heights[s]) <= spacing)
+    seen_through = ~np.isfinite(r_seen) | (r_seen > r_model + _FREE_MM)
+    free_top = float(seen_through[scanned].mean()) if scanned.any() else float("nan")
+    # the model's footprint in the registration image against the segment
+    H, W = mask.shape
+    uv = np.asarray(cloud.project_to_image(P, m.camera, m.camera_from_lidar, m.image_height_mm))
+    inside = np.all(np.isfinite(uv), axis=1)
+    col, row = np.round(uv[inside]).astype(int).T
+    ok = (col >= 0) & (col < W) & (row >= 0) & (row < H)
+    if not mask.any() or ok.sum() < 3:
+        return free_top, 0.0 if mask.any() else float("nan")
+    step = float(np.median(np.linalg.norm(np.diff(uv[inside][ok], axis=0), axis=1)))
+    foot = np.zeros((H, W), bool)
+    foot[row[ok], col[ok]] = True
+    foot = ndimage.binary_dilation(foot, iterations=int(np.clip(np.ceil(step), 1, 8)))
+    return free_top, float((foot & mask).sum() / mask.sum())
+
+
+def _finish(
+    est: PoseEstimate,
+    result: Any,
+    cfg: PipelineConfig,
+    clock: _Clock,
+    scene: tuple[Any, np.ndarray] | None = None,
+) -> PoseEstimate:
     est.result = result
     code = int(np.asarray(result.status))
     if Status.from_solver(code) is Status.FIT_FAILED:
@@ -380,6 +450,11 @@ def _finish(est: PoseEstimate, result: Any, cfg: PipelineConfig, clock: _Clock) 
     if not np.all(np.isfinite(est.cutting_point)):
         est.status, est.reason = Status.FIT_FAILED, "non-finite cutting point"
         est.cutting_point = None
+    elif scene is not None:
+        try:
+            est.free_top, est.seg_cover = scene_checks(fit, model, *scene)
+        except Exception:  # evidence only: a failed check leaves NaN (features: the mean fit)
+            est.free_top = est.seg_cover = float("nan")
     clock.lap("stem")
     return est
 
@@ -427,7 +502,7 @@ def _register_one(prep: _Prepared, cfg: PipelineConfig) -> PoseEstimate:
             result = cpd.register(jnp.asarray(X), jnp.asarray(Y), **kw)
         jax.block_until_ready(result)
         clock.lap("cpd")
-        return _finish(est, result, cfg, clock)
+        return _finish(est, result, cfg, clock, prep.scene)
     except Exception as exc:
         est.status, est.reason = Status.ERROR, f"{type(exc).__name__}: {exc}"
         est.error_trace = traceback.format_exc()
@@ -497,7 +572,7 @@ def estimate_batch(
             est.timings_s["compile"] = est.timings_s.get("compile", 0.0) + compiled / len(items)
             clock = _Clock(est.timings_s)
             try:
-                out[slot] = _finish(est, r, cfg, clock)
+                out[slot] = _finish(est, r, cfg, clock, p.scene)
             except Exception as exc:
                 est.status, est.reason = Status.ERROR, f"{type(exc).__name__}: {exc}"
                 out[slot] = est
@@ -511,7 +586,7 @@ def estimate_batch(
                 prep = base
             else:
                 est = replace(base.estimate, method=mth, timings_s=dict(base.estimate.timings_s))
-                prep = _Prepared(est, base.X, base.x_mask)
+                prep = _Prepared(est, base.X, base.x_mask, base.scene)
             out.append(prep.estimate)
             if prep.X is None:
                 continue

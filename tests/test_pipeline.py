@@ -122,3 +122,20 @@ def test_coarse_to_fine_option_is_exact_off_and_close_on(upright):
         pipeline.estimate_batch([upright], c2f, ["rigid"], batch_size=2)
     with pytest.raises(InputError, match="coarse_stride"):
         CPDParams(coarse_stride=0)
+
+
+def test_scene_checks_see_a_fit_moved_off_the_fruit(upright):
+    """The fitted model of an unoccluded fruit sits on what the LIDAR and the camera saw; the same
+    model moved 60 mm sideways sits where the LIDAR saw through and covers little of the segment."""
+    import equinox as eqx
+
+    from pepperjax import vision
+
+    est = pipeline.estimate(upright, CFG)
+    assert est.free_top < 0.2 and est.seg_cover > 0.7, (est.free_top, est.seg_cover)
+    fit = est.result.transform
+    moved = eqx.tree_at(lambda T: T.t, fit, fit.t + np.array([0.0, 60.0, 0.0], np.float32))
+    centroid = pipeline.registered_centroid(upright)
+    mask = vision.select_target(upright.image, upright.camera, registered_px=centroid).mask
+    free, cover = pipeline.scene_checks(moved, CFG.model, upright, mask)
+    assert free > 0.5 and cover < 0.3, (free, cover)

@@ -97,10 +97,11 @@ def _synthetic_rows(n, seed, *, c=(1.0, 1.5, 0.5), beta=(0.8, -0.5), bias=(1.0, 
     """A posterior table whose residuals follow the scale model exactly: two informative
     features, the others noise; V = 1 mm^2 per axis; Q = identity."""
     rng = np.random.default_rng(seed)
-    X = rng.normal(0.0, 1.0, (n, len(FEATURES)))
+    X = rng.normal(0.0, 1.0, (n, 12))  # the first 12 features (the draws of before), then
     log_s = np.asarray(c) + (X[:, :2] @ np.asarray(beta))[:, None]
     r = np.asarray(bias) + rng.normal(0.0, 1.0, (n, 3)) * np.sqrt(np.exp(2 * log_s) + 1.0)
     mean = rng.normal(0.0, 50.0, (n, 3))
+    X = np.concatenate([X, rng.normal(0.0, 1.0, (n, len(FEATURES) - 12))], axis=1)  # the rest
     return pd.DataFrame(dict(
         id=[f"f{i}" for i in range(n)], dataset=f"seed{seed}", cpd_method="rigid", status="ok",
         scenario=np.where(X[:, 0] > 0, "worse", "better"), err_mm=np.linalg.norm(r, axis=1),
@@ -181,10 +182,11 @@ def _step_rows(n, seed):
     first feature, and fruits past x0 > 1 (the "worst seen") are 4x wider again - a jump the
     linear scale model cannot follow."""
     rng = np.random.default_rng(seed)
-    X = rng.normal(0.0, 1.0, (n, len(FEATURES)))
+    X = rng.normal(0.0, 1.0, (n, 12))  # as _synthetic_rows: the draws of before, then the rest
     log_s = 1.0 + 0.5 * X[:, :1] + np.where(X[:, :1] > 1.0, np.log(4.0), 0.0)
     r = rng.normal(0.0, 1.0, (n, 3)) * np.sqrt(np.exp(2 * log_s) + 1.0)
     mean = rng.normal(0.0, 50.0, (n, 3))
+    X = np.concatenate([X, rng.normal(0.0, 1.0, (n, len(FEATURES) - 12))], axis=1)
     return pd.DataFrame(dict(
         id=[f"f{i}" for i in range(n)], dataset=f"seed{seed}", cpd_method="rigid", status="ok",
         scenario=np.where(X[:, 0] > 1.0, "worst", "rest"), err_mm=np.linalg.norm(r, axis=1),
@@ -388,3 +390,19 @@ def test_mixture_term_on_a_real_posterior():
     d = pm.mean + (rng.standard_normal((40000, 3)) * lam[:, None]) @ L.T
     p = np.mean(np.linalg.norm(d - pm.point_estimate, axis=1) <= pm.capture_radius)
     assert pm.p_capture == pytest.approx(p, abs=0.015) and pm.p_capture < pg.p_capture
+
+
+def test_flatness_tells_a_fruit_front_from_a_leaf():
+    """``sag`` / ``plane_rms``: a half cylinder of radius 20 mm bulges by about its radius; a
+    plane (a leaf) not at all."""
+    from pepperjax.posterior._evidence import _flatness
+
+    rng = np.random.default_rng(0)
+    z = rng.uniform(0.0, 80.0, 2000)
+    phi = rng.uniform(-np.pi / 2, np.pi / 2, 2000)
+    front = np.stack([-20.0 * np.cos(phi), 20.0 * np.sin(phi), z], axis=1)
+    leaf = np.stack([0.3 * rng.standard_normal(2000), 40.0 * np.sin(phi), z], axis=1)
+    sag_f, rms_f = _flatness(front)
+    sag_l, rms_l = _flatness(leaf)
+    assert 10.0 < sag_f < 30.0 and rms_f > 4.0, (sag_f, rms_f)
+    assert sag_l < 1.0 and rms_l < 0.5, (sag_l, rms_l)

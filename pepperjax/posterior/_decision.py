@@ -4,6 +4,7 @@ writes."""
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -166,12 +167,14 @@ def platform_of(measurement: Any) -> Any:
 
 
 def context_of(estimate: PoseEstimate) -> FitContext:
-    """The pipeline's counts and DBSCAN flags of an estimate."""
+    """The pipeline's counts, DBSCAN flags and scene checks of an estimate."""
     return FitContext(
         n_segment=int(estimate.n_segment),
         n_cluster=int(estimate.n_cluster),
         split=estimate.status == Status.DBSCAN_SPLIT,
         merged=estimate.status == Status.DBSCAN_MERGED,
+        free_top=float(getattr(estimate, "free_top", math.nan)),
+        seg_cover=float(getattr(estimate, "seg_cover", math.nan)),
     )
 
 

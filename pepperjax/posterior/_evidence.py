@@ -35,6 +35,17 @@ Features (:data:`FEATURES`, in this order)
     cluster points over the target segment's points (what DBSCAN kept).
 ``split``, ``merged``
     the pipeline's DBSCAN flags (0/1).
+``sag``
+    the cluster's bulge across its long axis (mm): in the frame of its principal axes (long,
+    across, normal), the normal coordinate fitted by a quadratic in the other two; ``sag`` =
+    ``|c_across^2| (w / 2)^2`` with ``w`` the 5-95 % width across. A fruit's front is a half
+    cylinder (a sag of about its radius); a leaf in front of it is nearly flat.
+``plane_rms``
+    RMS distance (mm) of the cluster from its best plane (the same flatness, unfitted).
+``free_top``, ``seg_cover``
+    the pipeline's scene checks of the registration (:func:`pepperjax.pipeline.scene_checks`):
+    the share of the fitted model's top that the LIDAR saw through, and the share of the target
+    segment the model's image footprint covers (NaN where the pipeline did not compute them).
 """
 
 from __future__ import annotations
@@ -66,6 +77,10 @@ FEATURES = (
     "kept",
     "split",
     "merged",
+    "sag",
+    "plane_rms",
+    "free_top",
+    "seg_cover",
 )
 
 _NEAR_MM = 6.0
@@ -92,12 +107,28 @@ def _typical_front(taper: float, r_top: float, length: float) -> np.ndarray:
 
 class FitContext(NamedTuple):
     """What the pipeline saw besides the cluster's points (:class:`pepperjax.pipeline.PoseEstimate`
-    ``n_segment``, ``n_cluster`` and its DBSCAN statuses)."""
+    ``n_segment``, ``n_cluster``, its DBSCAN statuses and scene checks)."""
 
     n_segment: int = 0
     n_cluster: int = 0
     split: bool = False
     merged: bool = False
+    free_top: float = math.nan
+    seg_cover: float = math.nan
+
+
+def _flatness(points: np.ndarray) -> tuple[float, float]:
+    """``(sag, plane_rms)`` of a cloud (module docstring), mm."""
+    c = points - points.mean(axis=0)
+    if len(c) < 6:
+        return math.nan, math.nan
+    _, _, vt = np.linalg.svd(c, full_matrices=False)
+    e = c @ vt.T  # long, across, normal
+    u, v = e[:, 0], e[:, 1]
+    A = np.stack([np.ones_like(u), u, v, v * v, u * u, u * v], axis=1)
+    coef = np.linalg.lstsq(A, e[:, 2], rcond=None)[0]
+    lo, hi = np.quantile(v, [0.05, 0.95])
+    return float(abs(coef[3]) * (0.5 * (hi - lo)) ** 2), float(np.sqrt(np.mean(e[:, 2] ** 2)))
 
 
 def evidence_features(
@@ -150,6 +181,7 @@ def evidence_features(
     trace = float(np.trace(np.asarray(cp_cov, float)))
     incl = float(math.acos(min(1.0, abs(float(R[2, 2])))))
     kept = ctx.n_cluster / ctx.n_segment if ctx.n_segment > 0 else 1.0
+    sag, plane_rms = _flatness(pts)
     return np.array(
         [
             math.log(max(len(pts), 1)),
@@ -164,5 +196,9 @@ def evidence_features(
             min(kept, 1.0),
             float(ctx.split),
             float(ctx.merged),
+            sag,
+            plane_rms,
+            float(ctx.free_top),
+            float(ctx.seg_cover),
         ]
     )
