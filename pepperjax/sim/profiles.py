@@ -348,11 +348,16 @@ THESIS = replace(
         mount_tilt_sd_deg=1.34,
         mount_shift_sd_mm=6.96,
         servo_sd_deg=1.04,
+        # the greenhouse test's hand-positioned slider: fitted to the greenhouse means
+        greenhouse_scan_sd_mm=25.0,
     ),
     sources={
         **THESIS_DOCUMENTED.sources,
         **dict.fromkeys(_FITTED, _FIT),
         "range_bias_mm": "assumed 0: indistinguishable from platform_offset_mm[0] (x_M)",
+        "greenhouse_scan_sd_mm": "thesis §3.3.3: the greenhouse slider 'controlled manually', "
+        "positioned by eye; size fitted to the greenhouse test's mean template scores on "
+        "training scenes (seeds 401-402, 60 scenes; the top of the grid 0-25 mm)",
         "stem_definition": _DOC["stem_definition"] + "; preferred by the fit (chi2 839 vs 917)",
     },
 )
