@@ -4,7 +4,8 @@
   Morton order; the previous code sorted all rays into blocks of 65536 and un-sorted them, each
   as one compiled call. Both are compared here at the same chunk shape (programs of other chunk
   shapes may round differently: measured ~1 ulp of ``t`` on ~1 % of the rays), against the old
-  steps done op by op in NumPy around the same compiled marcher.
+  steps done op by op in NumPy around the same compiled marcher. Both tests use one scene layout
+  and the default block and chunk (8192, 512), so they share the compiled marcher.
 * ``metadata.yaml``: libyaml's emitter writes the same text as ``yaml.safe_dump``.
 """
 
@@ -25,8 +26,8 @@ def scene_and_rays():
     leaf = Leaf(np.array([280.0, 30.0, 60.0]), np.eye(3)[:, [1, 2, 0]], 35.0, 25.0)
     scene = Scene.build([fruit], [leaf], [Capsule([300, 0, 80], [300, 0, 200], 4.0)])
     rng = np.random.default_rng(0)
-    # a camera-like fan from one origin (most rays miss) plus a scanner-like sweep
-    n = 3000
+    # a camera-like fan from one origin (most rays miss): more rays than one block of 8192
+    n = 30000
     target = np.array([300.0, 0.0, 40.0]) + rng.uniform(-90, 90, (n, 3))
     o = np.zeros((n, 3))
     d = target / np.linalg.norm(target, axis=1, keepdims=True)
@@ -55,9 +56,11 @@ def _op_by_op(scene, o, d, blk, chunk, max_dist=1500.0):
 
 def test_packed_rays_identical_to_sorted_blocks(scene_and_rays):
     scene, o, d = scene_and_rays
-    ref = _op_by_op(scene, o, d, 1024, 256)
-    assert int(np.asarray(ref.hit).sum()) > 300
-    _same(ref, scene.raycast(o, d, block=1024, chunk=256))
+    ref = _op_by_op(scene, o, d, 8192, 512)
+    assert int(np.asarray(ref.hit).sum()) > 3000  # 10 % of the rays, as before
+    packed = scene.raycast(o, d)  # the default block (8192) and chunk (512)
+    assert int(np.asarray(world._may_hit(scene, o, d, 1500.0)).sum()) > 8192  # > 1 packed block
+    _same(ref, packed)
 
 
 def test_camera_frame_identical_to_the_previous_blocks():
