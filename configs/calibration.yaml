@@ -35,6 +35,8 @@ calibration:
     rule: miss_model
     features: null           # null: the scale model's features
     c: 0.3                   # inverse L2 penalty of the logistic fit
+    caught: null             # miss_model: null = threshold of least expected cost (costs); a share
+                             # (e.g. 0.9) = the fewest checks catching it of the out-of-fold misses
   capture_radius_mm: 15.0
   costs: {miss: 10.0, check: 1.0}   # expected-cost touch-check rule (a skipped fruit: a miss)
   tables_only: false         # true: only simulate / compute and cache the per-fruit tables (no fit)

@@ -120,6 +120,7 @@ def run(cfg: Any) -> dict[str, Any]:
         radius=float(c.capture_radius_mm), n_groups=int(c.n_groups), touch_rule=str(touch["rule"]),
         miss_features=tuple(touch.get("features") or c.features), miss_c=float(touch["c"]),
         tails=str(c.get("tails", "t")),
+        miss_caught=None if touch.get("caught") is None else float(touch["caught"]),
     )  # fmt: skip
     here = Path.cwd()
     res.coverage.to_csv(here / "coverage.csv", index=False)

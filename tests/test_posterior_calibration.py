@@ -406,3 +406,15 @@ def test_flatness_tells_a_fruit_front_from_a_leaf():
     sag_l, rms_l = _flatness(leaf)
     assert 10.0 < sag_f < 30.0 and rms_f > 4.0, (sag_f, rms_f)
     assert sag_l < 1.0 and rms_l < 0.5, (sag_l, rms_l)
+
+
+def test_caught_threshold_sends_the_fewest_that_catch_the_share():
+    from pepperjax.posterior._miss import caught_threshold
+
+    p = np.array([0.9, 0.8, 0.7, 0.6, 0.5, 0.1])
+    miss = np.array([1, 1, 1, 0, 1, 0], bool)
+    t = caught_threshold(p, miss, 0.75)
+    assert (p[miss] > t).mean() == 0.75 and (p > t).mean() == 0.5
+    assert (p[miss] > caught_threshold(p, miss, 1.0)).all()
+    with pytest.raises(InputError, match="caught"):
+        caught_threshold(p, miss, 0.0)

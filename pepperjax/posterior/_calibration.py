@@ -47,7 +47,7 @@ from ._discrepancy import (
 from ._evidence import FEATURES
 from ._figures import reliability_figure, touch_tradeoff_figure
 from ._methods import Emcee, Laplace, stem_posterior
-from ._miss import MissModel, choose_miss_threshold, fit_miss_model
+from ._miss import MissModel, caught_threshold, choose_miss_threshold, fit_miss_model
 from ._model import ModelOptions, StemPrior
 
 __all__ = [
@@ -370,11 +370,13 @@ def fit_rules(
     cost_miss: float = 10.0,
     cost_check: float = 1.0,
     radius: float = 15.0,
+    caught: float | None = None,
 ) -> dict[str, MissModel]:
     """Per CPD method: a :class:`MissModel` fitted on the training rows whose inference is ok
     (the rest are checked anyway), its threshold the least expected cost on *out-of-fold*
     predictions (folds: the training datasets, or 5 interleaved folds from one dataset), so
-    that the threshold does not ride on the fit's own optimism."""
+    that the threshold does not ride on the fit's own optimism; with ``caught`` instead the
+    fewest checks that catch that share of the out-of-fold misses (:func:`caught_threshold`)."""
     out = {}
     for cpd_method, g in train[train["status"] == "ok"].groupby("cpd_method"):
         X, y = _feature_matrix(g, features), _miss_of(g, radius)
@@ -387,7 +389,10 @@ def fit_rules(
                 continue
             oof[hold] = fit_miss_model(X[~hold], y[~hold], features, c=c).p_miss(X[hold])
         ok = np.isfinite(oof)
-        th = choose_miss_threshold(oof[ok], y[ok], cost_miss=cost_miss, cost_check=cost_check)
+        if caught is None:
+            th = choose_miss_threshold(oof[ok], y[ok], cost_miss=cost_miss, cost_check=cost_check)
+        else:
+            th = caught_threshold(oof[ok], y[ok], caught)
         out[str(cpd_method)] = fit_miss_model(X, y, features, c=c, threshold=th, radius_mm=radius)
     return out
 
@@ -499,6 +504,7 @@ def run_study(
     miss_features: Sequence[str] | None = None,
     miss_c: float = 0.3,
     tails: str = "t",
+    miss_caught: float | None = None,
 ) -> StudyResult:
     """Fit on ``train`` (per CPD method), choose the touch-check rule on ``train``, and report on
     ``test`` (rows of :func:`posterior_table`; their ``dataset`` values must differ).
@@ -507,7 +513,9 @@ def run_study(
     (:func:`fit_scale_model`); ``touch_rule``:
     ``"p_capture"`` (a threshold on P(capture), :func:`choose_threshold`) or ``"miss_model"``
     (:func:`fit_rules` on ``miss_features``, default ``features``, inverse penalty ``miss_c``);
-    both with the costs ``cost_miss`` (an unchecked miss) and ``cost_check`` (a check)."""
+    both with the costs ``cost_miss`` (an unchecked miss) and ``cost_check`` (a check), or for
+    the P(miss) rule with ``miss_caught`` the threshold that catches that share of the
+    out-of-fold training misses."""
     if not len(train) or not len(test):
         raise InputError("train/test", (len(train), len(test)), "both splits need fruits")
     shared = set(train["dataset"]) & set(test["dataset"])
@@ -527,6 +535,7 @@ def run_study(
             cost_miss=cost_miss,
             cost_check=cost_check,
             radius=radius,
+            caught=miss_caught,
         )
     thresholds: dict[str, float] = {}
     evaluated, cov_parts, touch_parts = {}, [], []

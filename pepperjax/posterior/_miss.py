@@ -28,7 +28,13 @@ from jaxtyping import Float
 
 from .._errors import InputError
 
-__all__ = ["MissModel", "choose_miss_threshold", "fit_miss_model", "quadratic_terms"]
+__all__ = [
+    "MissModel",
+    "caught_threshold",
+    "choose_miss_threshold",
+    "fit_miss_model",
+    "quadratic_terms",
+]
 
 
 def quadratic_terms(z: np.ndarray) -> np.ndarray:
@@ -147,3 +153,17 @@ def choose_miss_threshold(
     cost = np.array([cost_miss * np.sum(m & (p <= t)) + cost_check * np.sum(p > t) for t in cands])
     best = np.flatnonzero(cost == cost.min())[-1]
     return float(np.clip(cands[best], 0.0, 1.0))
+
+
+def caught_threshold(p_miss: np.ndarray, miss: np.ndarray, caught: float = 0.9) -> float:
+    """The highest threshold (check when ``P(miss) > threshold``) that sends at least the share
+    ``caught`` of the (out-of-fold) misses to a check: the fewest checks for that share."""
+    if not 0.0 < float(caught) <= 1.0:
+        raise InputError("caught", caught, "must be in (0, 1]")
+    p = np.asarray(p_miss, float)
+    m = np.asarray(miss, bool)
+    if not m.any():
+        return 1.0
+    ranked = np.sort(p[m])[::-1]
+    k = int(np.ceil(float(caught) * len(ranked) - 1e-9))
+    return float(np.clip(np.nextafter(ranked[k - 1], -np.inf), 0.0, 1.0))
