@@ -56,7 +56,7 @@ if not sweep_dir:
         "cpd.method=rigid,affine",
         "cloud.dbscan.eps=6,10",
         "cloud.dbscan.min_pts=5,15",
-        "model.grid=30",
+        "model.grid=20",
         "progress=false",
         "evaluation.figures=false",
         f"hydra.sweep.dir={sweep_dir}",
