@@ -47,10 +47,11 @@ def test_same_fit_as_frozen_baseline(method, w, estep):
 
 @pytest.mark.parametrize(("method", "w"), [("rigid", 0.1), ("affine", 0.0)])
 def test_coarse_to_fine_stride_1_resumes_exact_em(method, w):
-    """stride 1: two calls (10 + 20 iterations) give the 30 iterations of one exact call."""
-    X, Y, mask = cone_problem(24, seed=1)
+    """stride 1: two calls (15 + 15 iterations) give the 30 iterations of one exact call (on the
+    30 x 30 grid of the subsampled test below: the rigid case shares its compiled programs)."""
+    X, Y, mask = cone_problem(30, seed=1)
     kw = dict(w=w, max_iter=30, tol=0.0, x_mask=mask, y_mask=mask)
-    ours = register_coarse_to_fine(X, Y, method, stride=1, coarse_iter=10, **kw)
+    ours = register_coarse_to_fine(X, Y, method, stride=1, coarse_iter=15, **kw)
     _close(ours, register(X, Y, method, **kw), atol_B=1e-4, atol_t=5e-3, rtol_s2=5e-4)
 
 
