@@ -19,17 +19,25 @@ os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 # jaxtyping's import hook (pyproject's --jaxtyping-packages) points the bytecode cache at its own
 # file names while it runs a pepperjax module, so a third-party module first imported from inside
 # one is compiled from source (and with PYTHONDONTWRITEBYTECODE, in every test process: ~1400
-# modules, ~5.6 CPU s of collection). Imported here first, they load from their .pyc files.
-import importlib
-
-for _name in (
+# modules, ~5.3 CPU s of collection). Imported first, they load from their .pyc files: in each
+# process that collects tests (not in xdist's controller, which only schedules them).
+_THIRD_PARTY = (
     "jax", "jax.numpy", "jax.scipy.integrate", "jaxtyping", "equinox", "lineax", "optimistix",
     "numpy", "pandas", "scipy.ndimage", "scipy.optimize", "scipy.signal", "scipy.spatial",
     "scipy.spatial.transform", "scipy.special", "scipy.stats", "skimage.measure",
     "skimage.morphology", "matplotlib.pyplot", "cv2", "emcee", "yaml", "mcap.reader",
     "mcap_ros2.decoder", "mcap_ros2.writer",
-):  # fmt: skip
-    importlib.import_module(_name)
+)  # fmt: skip
+
+
+def pytest_sessionstart(session):
+    if session.config.pluginmanager.has_plugin("dsession"):
+        return  # the xdist controller collects nothing
+    import importlib
+
+    for name in _THIRD_PARTY:
+        importlib.import_module(name)
+
 
 import hypothesis  # noqa: E402
 
