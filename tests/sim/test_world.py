@@ -42,8 +42,12 @@ def analytic_scene():
     disc = Leaf(
         np.array([350.0, 0.0, 120.0]), np.eye(3)[:, [1, 2, 0]], 40.0, 40.0, half_thickness=0.5
     )  # fmt: skip  (normal = x_M)
-    return Scene.build([sphere, ell], [disc], [Capsule([400, 0, -150], [400, 0, -100], 5.0)],
-                       peduncles=False)  # fmt: skip
+    # plus a fruit and two stems far out of sight: the layout of the cluttered scene below (3
+    # fruits, 1 leaf, 3 stems), so that both compile one ray caster
+    far = sphere.with_pose(np.eye(3), np.array([0.0, 0.0, -1.0e6]))
+    caps = [Capsule([400, 0, -150], [400, 0, -100], 5.0)]
+    caps += [Capsule([0, 0, -1.0e6 - 10 * i], [0, 0, -1.0e6 - 10 * i - 40], 4.0) for i in (1, 2)]
+    return Scene.build([sphere, ell, far], [disc], caps, peduncles=False)
 
 
 def test_sphere_hits_distances_and_normals(analytic_scene):
@@ -129,7 +133,7 @@ def test_hits_are_on_the_surface_in_a_cluttered_scene():
 
 def test_only_hides_objects_and_keeps_shapes(analytic_scene):
     sub = analytic_scene.only(fruits=[1])
-    assert sub.n_fruits == 2 and sub.n_leaves == 1 and sub.n_stems == 1
+    assert sub.n_fruits == 3 and sub.n_leaves == 1 and sub.n_stems == 3
     o, d = _rays_towards(C_SPHERE, 10.0, 600, 5)
     assert not np.any(np.asarray(sub.raycast(o, d).hit))
     assert np.all(np.asarray(analytic_scene.raycast(o, d).hit))
