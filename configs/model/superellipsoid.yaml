@@ -23,10 +23,11 @@ tol: 1.0e-3       # Levenberg-Marquardt rtol and atol (1e-4 before: the same err
 # posterior=laplace: sd (depth, side, axis of the fruit, mm) of the constant discrepancy term added
 # to the Laplace posterior of pose and shape, and a factor on that posterior's sds. Fitted on the
 # training angle tests through `pepperjax estimate ... posterior=laplace` (seeds 1, 2, 3 with 2, 3,
-# 2 fruits x 49 poses, 343 fits, refitted with the extent term): the factor 0.84 brings the 90 %
-# region's coverage to 90.4 %; an added isotropic discrepancy of 0.5-2 mm (with a smaller factor)
-# did no better per fruit, so none is added (docs/fruit_models.md).
+# 2 fruits and seed 4 with all 10 lab fruits, x 49 poses, 833 fits): the factor 0.935 brings the
+# 90 % region's coverage to 89.9 % (0.84 before, fitted without lab fruits 3-9: 87.8 % on these fits);
+# an added isotropic discrepancy of 0.5-2 mm (with a smaller factor) did no better per fruit on
+# seeds 1-3, so none is added (docs/fruit_models.md).
 discrepancy_mm: [0.0, 0.0, 0.0]
-posterior_scale: 0.84
+posterior_scale: 0.935
 grid: 50
 delta: 10.0       # cutting point distance above the fruit top, mm
