@@ -829,7 +829,8 @@ def greenhouse(
     """Greenhouse scenes (thesis §3.3.3): one measurement per target fruit, ``gh-NNNN.mcap``.
 
     ``rig`` sets the error sources as in :func:`angle_test` (its LIDAR, extrinsics, protocol
-    and shape sources; the platform ones do not apply); None: ``"ideal"``.
+    and shape sources; the platform ones do not apply), and its greenhouse-only ones
+    (``greenhouse_scan_sd_mm``: the scan window off its registered place); None: ``"ideal"``.
 
     Each scene: the target fruit hanging at a random inclination (half-normal, <= 35 deg) 350-450
     mm in front of the rig, sometimes (``p_touch``) a second fruit touching it, two more fruits
