@@ -239,17 +239,21 @@ def test_fit_gradients_against_finite_differences():
                              n_fit=128)  # a small point budget: each LM step is cheap
         return stem.cutting_point(fit.transform, fit.model, 10.0)
 
-    # one program for the value and the forward-mode Jacobian through both LM stages
-    # (implicit JVP): one compile serves the derivative and both finite-difference values
-    value_and_jac = jax.jit(lambda p: (top(p), jax.jacfwd(top)(p)))
-    p0 = jnp.array([0.0, 0.0, 0.0, 1.0])
-    J = np.asarray(value_and_jac(p0)[1])
+    # One program: the value and one forward-mode derivative (the implicit JVP through the
+    # second LM stage) along a direction given at run time, so one compile serves every column
+    # and both finite-difference values (a batched jacfwd compiled ~25 % longer). The math is
+    # the library's; only LLVM's optimisation is off (XLA's own passes still run): a shorter
+    # compile for a few seconds more of running.
+    value_and_jvp = jax.jit(lambda p, v: jax.jvp(top, (p,), (v,)),
+                            compiler_options={"xla_backend_optimization_level": 0})
+    p0, E = jnp.array([0.0, 0.0, 0.0, 1.0]), jnp.eye(4)
+    J = np.stack([np.asarray(value_and_jvp(p0, E[i])[1]) for i in range(4)], axis=1)
     # moving every point moves the cutting point with it: d cp / d shift = I
     np.testing.assert_allclose(J[:, :3], np.eye(3), atol=0.03)
     # scaling the points about their centroid: implicit derivative against central differences
     h = 0.01
-    dp = jnp.array([0.0, 0.0, 0.0, h])
-    fd = (np.asarray(value_and_jac(p0 + dp)[0]) - np.asarray(value_and_jac(p0 - dp)[0])) / (2 * h)
+    fd = (np.asarray(value_and_jvp(p0 + h * E[3], E[3])[0])
+          - np.asarray(value_and_jvp(p0 - h * E[3], E[3])[0])) / (2 * h)  # fmt: skip
     assert np.linalg.norm(J[:, 3] - fd) < 0.05 * np.linalg.norm(fd) + 0.5
 
 
