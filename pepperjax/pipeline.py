@@ -150,6 +150,9 @@ class PipelineConfig:
 
     ``grid`` is the lattice size n of both the target and the model surfaces (thesis: 100;
     50 is four times cheaper); ``delta_mm`` the cutting-point distance above the fruit top.
+    ``scene_checks`` computes :func:`scene_checks` on every fitted estimate (the posterior's
+    evidence; about a tenth of a grid-50 measurement's time): runs that read no posterior may
+    turn it off, which leaves ``free_top`` and ``seg_cover`` NaN and changes nothing else.
     """
 
     vision: Any = None  # pepperjax.vision.VisionParams; None -> its defaults
@@ -159,6 +162,7 @@ class PipelineConfig:
     grid: int = 50
     delta_mm: float = 10.0
     seed: int = 0
+    scene_checks: bool = True
 
     def __post_init__(self):
         if int(self.grid) < 4:
@@ -450,7 +454,7 @@ def _finish(
     if not np.all(np.isfinite(est.cutting_point)):
         est.status, est.reason = Status.FIT_FAILED, "non-finite cutting point"
         est.cutting_point = None
-    elif scene is not None:
+    elif scene is not None and cfg.scene_checks:
         try:
             est.free_top, est.seg_cover = scene_checks(fit, model, *scene)
         except Exception:  # evidence only: a failed check leaves NaN (features: the mean fit)

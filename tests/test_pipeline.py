@@ -139,3 +139,15 @@ def test_scene_checks_see_a_fit_moved_off_the_fruit(upright):
     mask = vision.select_target(upright.image, upright.camera, registered_px=centroid).mask
     free, cover = pipeline.scene_checks(moved, CFG.model, upright, mask)
     assert free > 0.5 and cover < 0.3, (free, cover)
+
+
+def test_scene_checks_off_leaves_nan_and_the_fit_unchanged(upright):
+    """Turning the scene checks off (runs without a posterior) changes only the two checks."""
+    from dataclasses import replace
+
+    on = pipeline.estimate(upright, CFG)
+    off = pipeline.estimate(upright, replace(CFG, scene_checks=False))
+    assert np.isfinite(on.free_top) and np.isfinite(on.seg_cover)
+    assert np.isnan(off.free_top) and np.isnan(off.seg_cover)
+    assert off.status == on.status
+    np.testing.assert_array_equal(off.cutting_point, on.cutting_point)

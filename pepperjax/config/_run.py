@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any
 
 import pandas as pd
@@ -46,7 +47,8 @@ def run_estimates(cfg: Mapping[str, Any], *, keep_measurements: bool = False) ->
     ds, ids = open_measurements(cfg["dataset"], log=log.info, rig=cfg.get("rig"))
     post = posterior_settings(cfg.get("posterior"))
     want_post = post is not None and post.method is not None
-    pcfg, methods = pipeline_config(cfg), methods_of(cfg)
+    # the scene checks are posterior evidence only: without a posterior they are not computed
+    pcfg, methods = replace(pipeline_config(cfg), scene_checks=want_post), methods_of(cfg)
     progress = None
     if cfg.get("progress", True) and ids:
         from tqdm.auto import tqdm
