@@ -174,10 +174,10 @@ def lab_dataset(rig: str, s: StudySettings, *, log: Callable[[str], Any] = print
     from .sim import prototype1 as s1
 
     # the profile's values are in the key: a refitted rig of the same name is a new dataset
-    from .sim.profiles import GREENHOUSE_ONLY_SOURCES as gh  # not read here: keys of before
+    from .sim.profiles import scene_values
 
-    values = {k: v for k, v in dataclasses.asdict(s1.RIGS[rig]).items()
-              if k != "sources" and not (k in gh and v == gh[k])}  # fmt: skip
+    values = scene_values(dataclasses.asdict(s1.RIGS[rig]), "prototype1")
+    values.pop("sources", None)
     key = json.dumps([rig, s.seed, s.repeats, list(s.angles_deg), s.n_greenhouse, 2, values],
                      sort_keys=True, default=str)  # fmt: skip
     tag = hashlib.sha256(key.encode()).hexdigest()[:10]

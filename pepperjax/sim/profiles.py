@@ -44,6 +44,7 @@ __all__ = [
     "dataset_options",
     "from_config",
     "get_profile",
+    "scene_values",
 ]
 
 #: Extrinsics rotation of the twin and of the thesis's code (``om = 0`` on ``data = [-Y, -Z, X]``):
@@ -396,9 +397,23 @@ def dataset_options(rig: RigProfile, scene: str = "greenhouse") -> dict[str, Any
     differ from their defaults."""
     if rig.is_ideal:
         return {}
-    d = rig.as_dict()
+    d = scene_values(rig.as_dict(), scene)
     d.pop("sources")
-    for k, default in GREENHOUSE_ONLY_SOURCES.items():
-        if scene != "greenhouse" or d[k] == default:
-            d.pop(k)
     return {"rig": d}
+
+
+def scene_values(values: Mapping[str, Any], scene: str) -> dict[str, Any]:
+    """A profile's ``values`` (:meth:`RigProfile.as_dict`) as a ``scene`` reads them, for its
+    cache keys and metadata: :data:`GREENHOUSE_ONLY_SOURCES` are left out of every other scene
+    and out of ``"greenhouse"`` at their defaults (the keys of before they existed), and so are
+    their entries in a ``sources`` mapping."""
+
+    def read(k: str) -> bool:
+        return k not in GREENHOUSE_ONLY_SOURCES or (
+            scene == "greenhouse" and values[k] != GREENHOUSE_ONLY_SOURCES[k]
+        )
+
+    out = {k: v for k, v in values.items() if read(k)}
+    if isinstance(out.get("sources"), Mapping):
+        out["sources"] = {k: v for k, v in out["sources"].items() if read(k)}
+    return out

@@ -473,12 +473,8 @@ def _angle_worker(tasks: list[dict], common: dict) -> list[dict]:
             if not rig.is_ideal:
                 ptrue = params_true.as_dict()
                 ptrue["l3"] = float(info["l3"] + err["mount_shift_mm"])
-                read = rig.as_dict()  # the values this scene reads (greenhouse ones apart)
-                for k in _profiles.GREENHOUSE_ONLY_SOURCES:
-                    read.pop(k)
-                    read["sources"].pop(k, None)
                 rig_md = dict(
-                    rig_profile=read,
+                    rig_profile=_profiles.scene_values(rig.as_dict(), "angle_test"),
                     platform_true=ptrue,
                     alpha_true_deg=float(a_true),
                     beta_true_deg=float(b_true),

@@ -69,6 +69,13 @@ def test_greenhouse_only_sources_stay_out_of_the_angle_test_key():
     assert opts(wide.with_values(greenhouse_scan_sd_mm=0.0))["rig"] == {
         k: v for k, v in opts(wide)["rig"].items() if k != "greenhouse_scan_sd_mm"
     }
+    # metadata: the same rule, and a source's text goes with its value
+    md = profiles.scene_values(thesis.as_dict(), "angle_test")
+    assert "greenhouse_scan_sd_mm" not in md and "greenhouse_scan_sd_mm" not in md["sources"]
+    assert set(thesis.as_dict()) - set(md) == {"greenhouse_scan_sd_mm"}
+    gh = profiles.scene_values(thesis.as_dict(), "greenhouse")
+    assert gh["greenhouse_scan_sd_mm"] == thesis.greenhouse_scan_sd_mm != 0.0
+    assert "greenhouse_scan_sd_mm" in gh["sources"]
     with pytest.raises(InputError, match="greenhouse_scan_sd_mm"):
         thesis.with_values(greenhouse_scan_sd_mm=-1.0)
 
