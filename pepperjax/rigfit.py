@@ -49,6 +49,7 @@ __all__ = [
     "posterior",
     "replicate",
     "rmse_by_axis",
+    "shares_from_cells",
     "signed_table",
     "thesis_cells",
 ]
@@ -370,6 +371,33 @@ def thesis_cells(thesis_32: pd.DataFrame) -> pd.DataFrame:
                     )
                 )
     return pd.DataFrame(recs)
+
+
+def shares_from_cells(
+    cells: pd.DataFrame, limits: Iterable[float] = (25.0, 20.0, 15.0), axis: str = "total"
+) -> pd.DataFrame:
+    """Table 3-3 as Table 3-2's cells imply it: each cell's ``axis`` error a normal with the
+    cell's mean and std (folded at 0), the share of the pooled cells under each limit.
+
+    ``cells``: a long cell table (:func:`cell_table`, :func:`thesis_cells`); cells without a
+    finite mean or std are left out. Mixing two tables (the means of one, the stds of the
+    other) tells whether a difference in Table 3-3 comes from the cell means or the spread.
+
+    Returns ``method, limit_mm, pct, n_cells`` (percent of the cells' measurements, equal
+    weights: the angle test has the same number of fruits in every cell).
+    """
+    from scipy.stats import norm
+
+    g = cells[(cells["axis"] == axis) & np.isfinite(cells["mean"]) & np.isfinite(cells["std"])]
+    out = []
+    for meth, c in g.groupby("method"):
+        mu = c["mean"].to_numpy(float)
+        sd = np.maximum(c["std"].to_numpy(float), 1e-9)
+        for lim in limits:
+            p = norm.cdf((lim - mu) / sd) - norm.cdf((-lim - mu) / sd)
+            out.append(dict(method=meth, limit_mm=float(lim), pct=float(100 * p.mean()),
+                            n_cells=len(c)))  # fmt: skip
+    return pd.DataFrame(out)
 
 
 def _targets(table, thesis_long, keep):

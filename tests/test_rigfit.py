@@ -190,3 +190,21 @@ def test_spread_fit_recovers_known_random_effect_stds(reading):
     means_only = rigfit.fit(t, cells, keep=lambda m, b, a: True, code=False, model_sd=0.3,
                             init=start, fixed={**fixed, **start}, n_rep=1)  # fmt: skip
     assert means_only.values["servo_sd_deg"] == pytest.approx(0.5)
+
+
+def test_shares_from_cells_reproduce_the_thesis_table_3_3_from_its_table_3_2():
+    # a normal N(10, 5) cell: P(|e| < 15) = Phi(1) - Phi(-5)
+    from scipy.stats import norm
+
+    one = pd.DataFrame(dict(method=["affine"], axis=["total"], mean=[10.0], std=[5.0]))
+    got = rigfit.shares_from_cells(one, limits=(15.0,))
+    assert got.pct.iloc[0] == pytest.approx(100 * (norm.cdf(1.0) - norm.cdf(-5.0)))
+    # the thesis's own cells imply its Table 3-3 totals within 4 points (the package's data copy)
+    from pepperjax.evaluation import thesis_table
+
+    cells = rigfit.thesis_cells(thesis_table("3-2"))
+    t33 = thesis_table("3-3").set_index("limit_mm")
+    s = rigfit.shares_from_cells(cells).set_index(["method", "limit_mm"]).pct
+    for lim in (25.0, 20.0, 15.0):
+        assert s["affine", lim] == pytest.approx(t33.loc[lim, "aff_total_pct"], abs=4.0)
+        assert s["rigid", lim] == pytest.approx(t33.loc[lim, "rig_total_pct"], abs=4.0)
