@@ -37,6 +37,8 @@ def _table(path: Path, name: str, cfg: Any, c: Any, method: Any, cache: Path) ->
     for k, off in (("coarse_stride", 1), ("coarse_iter", 0)):  # exact EM: keys of before
         if sections["cpd"].get(k) == off:
             sections["cpd"].pop(k)
+    if sections["vision"].get("hotspot_max_area", 0) is None:  # every glare filled: keys of before
+        sections["vision"].pop("hotspot_max_area")
     key = json.dumps(
         sections
         | {"path": str(path), "methods": list(c.cpd_methods), "posterior": repr(method),
