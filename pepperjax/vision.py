@@ -14,6 +14,9 @@ Recognition (§2.2.3, Fig. 2-10; constants from Appendix A):
    Laplace equation with the border as Dirichlet data). We use scikit-image's biharmonic
    inpainting: on a smooth synthetic field it is the closest of the library methods to the Laplace
    fill (see :func:`fill_hotspots` for the numbers).
+   With ``VisionParams.hotspot_max_area`` set (not in the thesis), a bright region larger than that
+   is an object overexposed by the LED (a leaf close to the camera), not glare: it is left unfilled
+   and kept out of the fruit segments, so the fill does not paint fruit colour over it.
 3. **Saturation window** ``0.5 < S <= 1`` of HSV (S = (max - min) / max), inside the scene.
 4. **Clean-up**: opening with a disk of radius 10 px (the thesis's "20 pixels wide" disk,
    ``strel('disk', 10)``), then segments smaller than 7000 px removed. Appendix A does the opening
@@ -81,6 +84,11 @@ class VisionParams:
         Grey level (0-1) above which a scene pixel is LED glare. 0.85.
     hotspot_dilate : float
         Side (px at 1280 wide) of the square that dilates the glare mask. 11.
+    hotspot_max_area : float or None
+        Largest glare region (px at 1280 x 720, after the dilation) that is filled. A larger
+        region is not glare on a fruit but an object overexposed by the LED (a leaf close to the
+        camera): it is neither filled nor part of any fruit segment. None (the thesis): every
+        region is filled.
     s_low, s_high : float
         Saturation window ``s_low < S <= s_high``. 0.5 and 1 (the code's ``s < 1.1``).
     min_area_px : float
@@ -120,6 +128,7 @@ class VisionParams:
     background_min_area: float = 2000.0
     hotspot_gray: float = 0.85
     hotspot_dilate: float = 11.0
+    hotspot_max_area: float | None = None
     s_low: float = 0.5
     s_high: float = 1.0
     min_area_px: float = 7000.0
@@ -148,6 +157,12 @@ class VisionParams:
             v = getattr(self, name)
             if not np.isfinite(v) or v < 0:
                 raise InputError(name, v, "must be a finite non-negative number")
+        if self.hotspot_max_area is not None and not (
+            np.isfinite(self.hotspot_max_area) and self.hotspot_max_area > 0
+        ):
+            raise InputError(
+                "hotspot_max_area", self.hotspot_max_area, "must be None or a positive area"
+            )
         if self.centre_row_px is not None and not (
             np.isfinite(self.centre_row_px) and 0 <= self.centre_row_px <= self.reference_size[1]
         ):
@@ -173,6 +188,9 @@ class VisionParams:
             background_min_area=max(0, round(self.background_min_area * sa)),
             hotspot_dilate=dil if dil % 2 == 1 else dil + 1,
             min_area_px=max(0, round(self.min_area_px * sa)),
+            hotspot_max_area=(
+                None if self.hotspot_max_area is None else max(1, round(self.hotspot_max_area * sa))
+            ),
             open_radius=max(0, round(self.open_radius * sx)),
             row_tolerance_px=self.row_tolerance_px * sy,
             column_tolerance_px=self.column_tolerance_px * sx,
@@ -187,6 +205,7 @@ class PixelParams(NamedTuple):
     background_min_area: int
     hotspot_dilate: int
     min_area_px: int
+    hotspot_max_area: int | None
     open_radius: int
     row_tolerance_px: float
     column_tolerance_px: float
@@ -284,6 +303,11 @@ def _area_open(mask: np.ndarray, min_area: int) -> np.ndarray:
     if min_area <= 1:
         return mask
     return morphology.remove_small_objects(mask, max_size=min_area - 1, connectivity=2)
+
+
+def _area_close(mask: np.ndarray, max_area: int) -> np.ndarray:
+    """Keep only the 8-connected components of at most ``max_area`` px."""
+    return mask & ~morphology.remove_small_objects(mask, max_size=max_area, connectivity=2)
 
 
 def gray(rgb: ArrayLike) -> Float[np.ndarray, "H W"]:
@@ -399,9 +423,10 @@ def segment(
     params, px = _pixel_params(params, rgb)
     scene = background_mask(rgb, params)
     hot = hotspot_mask(rgb, scene, params)
-    filled = fill_hotspots(rgb, hot, params)
+    glare = hot if px.hotspot_max_area is None else _area_close(hot, px.hotspot_max_area)
+    filled = fill_hotspots(rgb, glare, params)
     s = saturation(filled)
-    m = (s > params.s_low) & (s <= params.s_high) & scene
+    m = (s > params.s_low) & (s <= params.s_high) & scene & (glare | ~hot)
     return _area_open(_open(m, px.open_radius), px.min_area_px)
 
 

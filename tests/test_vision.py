@@ -153,7 +153,13 @@ def test_params_scale_with_image_size():
 
 @pytest.mark.parametrize(
     ("field", "value"),
-    [("s_low", 1.5), ("min_area_px", -1.0), ("inpaint", "magic"), ("hotspot_gray", float("nan"))],
+    [
+        ("s_low", 1.5),
+        ("min_area_px", -1.0),
+        ("inpaint", "magic"),
+        ("hotspot_gray", float("nan")),
+        ("hotspot_max_area", 0.0),
+    ],
 )
 def test_params_reject_bad_values(field, value):
     with pytest.raises(InputError, match=field):
@@ -254,3 +260,24 @@ def test_select_target_by_registration_row_or_registered_centroid(camera):
         vision.VisionParams(target="nearest")
     with pytest.raises(InputError, match="centre_row_px"):
         vision.VisionParams(centre_row_px=-5.0)
+
+
+def test_an_overexposed_leaf_is_not_glare_with_hotspot_max_area():
+    # a fruit with its small glare, and in front of its upper half a leaf overexposed by the LED
+    img, masks = draw([(160, 100, 30, 45)], leaves=False)
+    leaf = np.zeros((H, W), np.uint8)
+    cv2.ellipse(leaf, (160, 45), (60, 28), 0, 0, 360, 1, -1)
+    leaf = leaf.astype(bool)
+    img[leaf] = (250, 255, 248)
+    fruit = masks[0] & ~leaf
+    thesis = vision.segment(img)
+    # the thesis fills every glare region: fruit colour flows into the leaf
+    assert (thesis & leaf).sum() > 0.2 * leaf.sum()
+    p = vision.VisionParams(hotspot_max_area=12000.0)  # 750 px at 320 x 180
+    assert p.at(W, H).hotspot_max_area == 750
+    seg = vision.segment(img, p)
+    assert not (seg & leaf).any()
+    assert (seg & fruit).sum() >= 0.9 * fruit.sum()  # the fruit's own glare is still filled
+    # without a region above the limit the segment is the thesis's, pixel for pixel
+    plain, _ = draw([(160, 90, 30, 45)])
+    assert np.array_equal(vision.segment(plain, p), vision.segment(plain))
