@@ -40,6 +40,10 @@ calibration:
   capture_radius_mm: 15.0
   costs: {miss: 10.0, check: 1.0}   # expected-cost touch-check rule (a skipped fruit: a miss)
   tables_only: false         # true: only simulate / compute and cache the per-fruit tables (no fit)
+  cv: {}                     # candidates compared leaving one training dataset out: name -> settings that
+                             # replace the above (features, touch_features, caught, n_groups, tails,
+                             # touch_rule; {}: as above); writes cv.md / cv.csv before the held-out fit
+  cv_only: false             # true: the cross-validation only (no held-out split needed)
   n_emcee: 15                # emcee on this many held-out fruits per CPD method (0: none)
   emcee: {n_walkers: 24, n_steps: 1000, burn: 300}
 hydra:

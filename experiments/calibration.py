@@ -17,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -37,8 +38,11 @@ def _table(path: Path, name: str, cfg: Any, c: Any, method: Any, cache: Path) ->
     for k, off in (("coarse_stride", 1), ("coarse_iter", 0)):  # exact EM: keys of before
         if sections["cpd"].get(k) == off:
             sections["cpd"].pop(k)
-    if sections["vision"].get("hotspot_max_area", 0) is None:  # every glare filled: keys of before
-        sections["vision"].pop("hotspot_max_area")
+    glare = _pipeline_config(cfg).vision.hotspot_max_area  # as resolved for the rig
+    if glare is None or not math.isfinite(glare):  # every glare region filled: keys of before
+        sections["vision"].pop("hotspot_max_area", None)
+    else:
+        sections["vision"]["hotspot_max_area"] = glare
     key = json.dumps(
         sections
         | {"path": str(path), "methods": list(c.cpd_methods), "posterior": repr(method),
@@ -107,7 +111,8 @@ def run(cfg: Any) -> dict[str, Any]:
     lap = Laplace(**to_plain(c.laplace))
     tables = {}
     for split in ("train", "test"):
-        if c.get("tables_only") and not (c[split].get("paths") or c[split].get("seeds")):
+        given = c[split].get("paths") or c[split].get("seeds")
+        if (split == "test" and c.get("cv_only")) or (c.get("tables_only") and not given):
             continue
         parts = [_table(p, n, cfg, c, lap, cache) for n, p in _datasets(c[split], cache, rig)]
         tables[split] = pd.concat(parts, ignore_index=True)
@@ -116,14 +121,19 @@ def run(cfg: Any) -> dict[str, Any]:
         print(f"tables cached in {cache}: {rows}")
         return {"rows": rows}
     touch = to_plain(c.touch)
-    res = calibration.run_study(
-        tables["train"], tables["test"], features=tuple(c.features), ridge=float(c.ridge),
-        level=float(c.level), cost_miss=float(c.costs.miss), cost_check=float(c.costs.check),
+    caught = touch.get("caught")
+    study = dict(
+        features=tuple(c.features), ridge=float(c.ridge), level=float(c.level),
+        cost_miss=float(c.costs.miss), cost_check=float(c.costs.check),
         radius=float(c.capture_radius_mm), n_groups=int(c.n_groups), touch_rule=str(touch["rule"]),
         miss_features=tuple(touch.get("features") or c.features), miss_c=float(touch["c"]),
-        tails=str(c.get("tails", "t")),
-        miss_caught=None if touch.get("caught") is None else float(touch["caught"]),
+        tails=str(c.get("tails", "t")), miss_caught=None if caught is None else float(caught),
     )  # fmt: skip
+    if c.get("cv"):
+        _cross_validate(tables["train"], to_plain(c.cv), study)
+        if c.get("cv_only"):
+            return {"cv": str(Path.cwd() / "cv.csv")}
+    res = calibration.run_study(tables["train"], tables["test"], **study)
     here = Path.cwd()
     res.coverage.to_csv(here / "coverage.csv", index=False)
     res.touch.to_csv(here / "touch.csv", index=False)
@@ -168,6 +178,38 @@ def run(cfg: Any) -> dict[str, Any]:
     print("\n".join(report))
     print(f"figure: {fig}\nterms: {here / 'terms.yaml'}")
     return {"coverage": res.coverage.to_dict("records"), "thresholds": res.thresholds}
+
+
+_CV_KEYS = {"features": "features", "touch_features": "miss_features", "caught": "miss_caught",
+            "n_groups": "n_groups", "tails": "tails", "touch_rule": "touch_rule"}  # fmt: skip
+
+
+def _cross_validate(train: pd.DataFrame, cv: dict, study: dict) -> pd.DataFrame:
+    """``calibration.cv``: leave one training dataset out per candidate (name -> settings that
+    replace the study's: features, touch_features, caught, n_groups, tails, touch_rule); writes
+    cv.csv and cv.md (the ``all`` rows and the per-scenario 90 % coverage)."""
+    from pepperjax.posterior import calibration
+
+    cands = {}
+    for name, kw in cv.items():
+        unknown = sorted(set(kw or {}) - set(_CV_KEYS))
+        if unknown:
+            raise ValueError(f"calibration.cv.{name}.{unknown[0]}: unknown; {sorted(_CV_KEYS)}")
+        items = (kw or {}).items()
+        cands[str(name)] = {_CV_KEYS[k]: tuple(v) if isinstance(v, list) else v for k, v in items}
+    t0 = time.perf_counter()
+    res = calibration.cross_validate(train, cands, **study)
+    res.to_csv(Path.cwd() / "cv.csv", index=False)
+    allr = res[res["scenario"] == "all"].drop(columns=["scenario"])
+    per = res[res["scenario"] != "all"].pivot_table(
+        index=["candidate", "cpd_method"], columns="scenario", values="coverage_90"
+    ).add_prefix("coverage_90 ").reset_index()  # fmt: skip
+    text = [f"leave-one-dataset-out over {sorted(set(train['dataset']))} ({len(train)} rows), "
+            f"{time.perf_counter() - t0:.0f} s", "", "## all", calibration.markdown(allr), "",
+            "## 90 % coverage by scenario", calibration.markdown(per)]  # fmt: skip
+    (Path.cwd() / "cv.md").write_text("\n".join(text) + "\n")
+    print("\n".join(text))
+    return res
 
 
 def _cases_of(path: Path, name: str, cfg: Any, c: Any, sub: pd.DataFrame) -> list:

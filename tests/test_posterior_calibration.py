@@ -418,3 +418,23 @@ def test_caught_threshold_sends_the_fewest_that_catch_the_share():
     assert (p[miss] > caught_threshold(p, miss, 1.0)).all()
     with pytest.raises(InputError, match="caught"):
         caught_threshold(p, miss, 0.0)
+
+
+def test_cross_validation_prefers_the_informative_features():
+    """Leave-one-dataset-out over three seeds: the touch rule on the feature that drives the
+    error ranks the misses better than one on noise, and every out-of-fold row is counted once."""
+    train = pd.concat([_step_rows(80, seed=s) for s in (7, 8, 9)], ignore_index=True)
+    cv = calibration.cross_validate(
+        train,
+        {"x0": {"miss_features": FEATURES[:1]}, "noise": {"miss_features": FEATURES[5:6]}},
+        features=FEATURES[:1],
+        touch_rule="miss_model",
+        miss_caught=0.9,
+    )
+    a = cv[cv["scenario"] == "all"].set_index("candidate")
+    assert (a["n"] == 240).all()
+    assert a.loc["x0", "least_sent_fold_mean"] < a.loc["noise", "least_sent_fold_mean"] - 0.1
+    assert 0.8 < a.loc["x0", "coverage_90"] < 1.0 and a.loc["x0", "misses_caught"] > 0.75
+    assert set(cv["scenario"]) == {"all", "worst", "rest"}
+    with pytest.raises(InputError, match="three"):
+        calibration.cross_validate(train[train["dataset"] != "seed9"], {"x0": {}})

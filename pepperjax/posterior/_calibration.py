@@ -19,6 +19,9 @@ CPD method and inference method). The study then:
    (:func:`touch_curves`); :func:`reliability_figure` draws nominal vs empirical coverage per
    method and occlusion type, :func:`touch_tradeoff_figure` the trade-off.
 
+:func:`cross_validate` compares candidate settings (features, touch rule) by leaving one training
+dataset out at a time, so that the choice among them is made on training scenes only.
+
 The table holds everything the fits need, so they rerun in seconds from its parquet cache.
 """
 
@@ -56,6 +59,7 @@ __all__ = [
     "choose_threshold",
     "collect_cases",
     "coverage_table",
+    "cross_validate",
     "evaluate",
     "fit_rules",
     "fit_terms",
@@ -577,6 +581,116 @@ def run_study(
         rules,
         touch_curves(evaluated["scale_model"], rules, radius=radius),
     )
+
+
+def _least_sent(ev: pd.DataFrame, radius: float, share: float) -> float:
+    """The fewest fruits sent (share) by any threshold on the touch rule's score (``P(miss)``,
+    else ``1 - P(capture)``) that catches ``share`` of the misses; the not-ok ones are sent."""
+    miss = _miss_of(ev, radius)
+    if not miss.any():
+        return float("nan")
+    p_miss = ev["p_miss"].to_numpy(float)
+    sc = p_miss if np.isfinite(p_miss).all() else 1.0 - ev["p_capture"].to_numpy(float)
+    sc = np.where((ev["status"] != "ok").to_numpy(), np.inf, sc)
+    best = 1.0
+    for t in np.unique(sc):
+        sent = sc >= t
+        if sent[miss].mean() >= share:
+            best = min(best, float(sent.mean()))
+    return best
+
+
+def _fold(
+    train: pd.DataFrame,
+    test: pd.DataFrame,
+    *,
+    features: Sequence[str] = FEATURES,
+    ridge: float = 1.0,
+    level: float = 0.9,
+    cost_miss: float = 10.0,
+    cost_check: float = 1.0,
+    radius: float = 15.0,
+    n_groups: int = 1,
+    touch_rule: str = "p_capture",
+    miss_features: Sequence[str] | None = None,
+    miss_c: float = 0.3,
+    tails: str = "t",
+    miss_caught: float | None = None,
+    memo: dict | None = None,
+) -> pd.DataFrame:
+    """The held-out rows of :func:`run_study`'s scale model (its ``evaluated["scale_model"]``),
+    without the constant term, the tables and the curves; ``memo`` keeps the fitted terms of a
+    training split for candidates that differ only in the touch rule."""
+    key = (tuple(sorted(set(train["dataset"]))), tuple(features), ridge, level, n_groups, tails)
+    memo = {} if memo is None else memo
+    if key not in memo:
+        memo[key] = fit_terms(
+            train, features=features, ridge=ridge, level=level, n_groups=n_groups, tails=tails
+        )
+    terms = memo[key]
+    chosen = {m: t["scale_model"] for m, t in terms.items()}
+    th: dict[str, float] = {}
+    rules = {}
+    if touch_rule == "miss_model":
+        rules = fit_rules(train, features=tuple(miss_features or features), c=miss_c,
+                          cost_miss=cost_miss, cost_check=cost_check, radius=radius,
+                          caught=miss_caught)  # fmt: skip
+    tr = evaluate(train, chosen, radius=radius) if set(chosen) - set(rules) else train.iloc[:0]
+    for m, g in tr[tr["status"] == "ok"].groupby("cpd_method"):
+        th[str(m)] = choose_threshold(g["p_capture"].to_numpy(float), _miss_of(g, radius),
+                                      cost_miss=cost_miss, cost_check=cost_check)  # fmt: skip
+    return with_checks(evaluate(test, chosen, radius=radius), th, rules)
+
+
+def cross_validate(
+    train: pd.DataFrame,
+    candidates: Mapping[str, Mapping[str, Any]],
+    *,
+    share: float = 0.9,
+    **common: Any,
+) -> pd.DataFrame:
+    """Leave one training dataset out at a time: each candidate's setting of :func:`run_study`
+    (keyword arguments ``common`` updated by the candidate's) is fitted on the other datasets
+    and evaluated on the one left out, and the out-of-fold rows are pooled.
+
+    Returns one row per candidate, CPD method and scenario (``"all"`` too): ``n``,
+    ``coverage_50``, ``coverage_90``, ``median_trace_mm2``, ``sent_to_check``, ``n_misses``,
+    ``misses_caught`` (the candidate's touch rule at its own threshold) and, on the ``"all"``
+    rows, ``least_sent_fold_mean``: the mean over folds of the fewest fruits sent by any
+    threshold that catches ``share`` of the fold's misses (how well the rule ranks).
+    """
+    datasets = sorted(set(train["dataset"]))
+    if len(datasets) < 3:
+        raise InputError("train", datasets, "cross-validation needs at least three datasets")
+    rows, memo = [], {}
+    for name, kw in candidates.items():
+        args = dict(common) | dict(kw) | {"memo": memo}
+        radius = float(args.get("radius", 15.0))
+        parts, least = [], {}
+        for d in datasets:
+            hold = (train["dataset"] == d).to_numpy()
+            ev = _fold(train[~hold], train[hold], **args)
+            parts.append(ev)
+            for m, g in ev.groupby("cpd_method"):
+                least.setdefault(str(m), []).append(_least_sent(g, radius, share))
+        ev = pd.concat(parts, ignore_index=True)
+        ev["miss"] = ev["err_mm"] > radius
+        for by in (("cpd_method",), ("cpd_method", "scenario")):
+            for key, g in ev.groupby(list(by)):
+                key = key if isinstance(key, tuple) else (key,)
+                miss = g["miss"].to_numpy()
+                row = dict(candidate=name, cpd_method=key[0],
+                           scenario=key[1] if len(key) > 1 else "all", n=len(g),
+                           coverage_50=float(g["cov_0.50"].mean()),
+                           coverage_90=float(g["cov_0.90"].mean()),
+                           median_trace_mm2=float(g["trace"].median()),
+                           sent_to_check=float(g["check"].mean()), n_misses=int(miss.sum()),
+                           misses_caught=float(g["check"][miss].mean()) if miss.any() else np.nan,
+                           least_sent_fold_mean=float(np.nanmean(least[str(key[0])]))
+                           if len(key) == 1 else np.nan)  # fmt: skip
+                rows.append(row)
+    cols = ["candidate", "cpd_method", "scenario"]
+    return pd.DataFrame(rows).sort_values(cols, ignore_index=True)
 
 
 def markdown(df: pd.DataFrame, digits: int = 3) -> str:
