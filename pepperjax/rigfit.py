@@ -201,9 +201,15 @@ class _Data:
     nom: jax.Array
     z_fruit: jax.Array  # (n, 4) per-fruit standard normals (range bias, tilt x, tilt z, shift)
     z_pose: jax.Array  # (n, 2) per-pose standard normals (servo alpha, beta)
+    # the errors in the top link's frame on a pose grid, per row's fruit and method (``view``):
+    # (n, n_beta, n_alpha, 3) for the estimate and the code offset; (n, 0, 0, 3) without a view
+    view_est: jax.Array
+    view_code: jax.Array
+    view_beta: jax.Array  # (n_beta,) deg
+    view_alpha: jax.Array  # (n_alpha,) deg
 
     @classmethod
-    def of(cls, table: pd.DataFrame, seed: int = 0) -> _Data:
+    def of(cls, table: pd.DataFrame, seed: int = 0, view: pd.DataFrame | None = None) -> _Data:
         f32 = lambda c: jnp.asarray(table[c].to_numpy(float), jnp.float32)  # noqa: E731
         v3 = lambda p: jnp.asarray(table[[f"{p}_{a}" for a in "xyz"]].to_numpy(float),  # noqa: E731
                                    jnp.float32)  # fmt: skip
@@ -214,6 +220,11 @@ class _Data:
                        for f in fruits])  # fmt: skip
         zp = np.stack([np.random.default_rng([seed, int(f), int(p) + 100000, 8]).standard_normal(2)
                        for f, p in zip(fruits, pose, strict=True)])  # fmt: skip
+        if view is None:
+            ve = vc = np.zeros((len(table), 0, 0, 3))
+            vb = va = np.zeros(0)
+        else:
+            ve, vc, vb, va = _view_grids(table, view)
         return cls(
             alpha=jnp.deg2rad(f32("alpha_deg")),
             beta=jnp.deg2rad(f32("beta_deg")),
@@ -225,7 +236,69 @@ class _Data:
             nom=v3("nom"),
             z_fruit=jnp.asarray(zf, jnp.float32),
             z_pose=jnp.asarray(zp, jnp.float32),
+            view_est=jnp.asarray(ve, jnp.float32),
+            view_code=jnp.asarray(vc, jnp.float32),
+            view_beta=jnp.asarray(vb, jnp.float32),
+            view_alpha=jnp.asarray(va, jnp.float32),
         )
+
+
+def _link_errors(table: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """Per row: the estimate's error and the code offset in the top link's frame (set pose)."""
+    m2p = np.asarray(frames.M_TO_P, float)
+    link, _, _ = _link_frame(jnp.deg2rad(jnp.asarray(table["alpha_deg"].to_numpy(float))),
+                             jnp.deg2rad(jnp.asarray(table["beta_deg"].to_numpy(float))),
+                             jnp.asarray(table["l1"].to_numpy(float)),
+                             jnp.asarray(table["l2"].to_numpy(float)), 0.0)  # fmt: skip
+    R0 = m2p.T @ np.asarray(link, float)  # link -> M
+    v3 = lambda p: table[[f"{p}_{a}" for a in "xyz"]].to_numpy(float)  # noqa: E731
+    true_m = v3("nom") @ m2p + v3("base")
+    e = np.einsum("nji,nj->ni", R0, v3("est") - true_m)
+    c = np.einsum("nji,nj->ni", R0, v3("code"))
+    return e, c
+
+
+def _view_grids(table: pd.DataFrame, view: pd.DataFrame):
+    """The ``view`` table's link-frame errors on its (beta, alpha) grid for each row of ``table``
+    (matched on method and fruit); a grid pose without a fitted estimate takes the nearest one
+    of its beta row (else of the grid)."""
+    vb = np.unique(view["beta_deg"].to_numpy(float))
+    va = np.unique(view["alpha_deg"].to_numpy(float))
+    e, c = _link_errors(view)
+    grids = {}
+    for (m, f), g in view.groupby(["method", "fruit"]):
+        G = np.full((len(vb), len(va), 6), np.nan)
+        ib = np.searchsorted(vb, g["beta_deg"].to_numpy(float))
+        ia = np.searchsorted(va, g["alpha_deg"].to_numpy(float))
+        G[ib, ia] = np.concatenate([e[g.index.to_numpy()], c[g.index.to_numpy()]], 1)
+        for i in range(len(vb)):
+            for j in range(len(va)):
+                if np.isnan(G[i, j, 0]):
+                    ok = np.where(~np.isnan(G[i, :, 0]))[0]
+                    if ok.size:
+                        G[i, j] = G[i, ok[np.argmin(np.abs(ok - j))]]
+                    else:
+                        okb = np.where(~np.isnan(G[:, j, 0]))[0]
+                        G[i, j] = G[okb[np.argmin(np.abs(okb - i))], j]
+        grids[(str(m), int(f))] = G
+    keys = list(zip(table["method"].astype(str), table["fruit"].astype(int), strict=True))
+    missing = sorted(set(keys) - set(grids))
+    if missing:
+        raise InputError("view", missing[:3], "no view rows for these (method, fruit)")
+    G = np.stack([grids[k] for k in keys])
+    return G[..., :3], G[..., 3:], vb, va
+
+
+def _bilinear(G: jax.Array, xb: jax.Array, xa: jax.Array, b: jax.Array, a: jax.Array):
+    """Per row: ``G[row]`` (n_beta, n_alpha, 3) at ``(b, a)`` (deg), linear inside the grid and
+    extrapolated linearly past its edges."""
+    ib = jnp.clip(jnp.searchsorted(xb, b) - 1, 0, xb.shape[0] - 2)
+    ia = jnp.clip(jnp.searchsorted(xa, a) - 1, 0, xa.shape[0] - 2)
+    fb = ((b - xb[ib]) / (xb[ib + 1] - xb[ib]))[:, None]
+    fa = ((a - xa[ia]) / (xa[ia + 1] - xa[ia]))[:, None]
+    r = jnp.arange(G.shape[0])
+    return ((1 - fb) * (1 - fa) * G[r, ib, ia] + (1 - fb) * fa * G[r, ib, ia + 1]
+            + fb * (1 - fa) * G[r, ib + 1, ia] + fb * fa * G[r, ib + 1, ia + 1])  # fmt: skip
 
 
 jax.tree_util.register_pytree_node(
@@ -265,6 +338,13 @@ def _motion_errors(theta: jax.Array, d: _Data, code: bool) -> jax.Array:
     dR = R1 @ jnp.swapaxes(R0, -1, -2)
     point = d.est + (d.code if code else 0.0)
     moved = jnp.einsum("nij,nj->ni", dR, point - o0) + o1
+    if d.view_est.shape[1] > 0:  # the error the estimator makes at the TRUE pose, from the grid
+        true_m = d.nom @ m_to_p + d.base
+        e0 = jnp.einsum("nji,nj->ni", R0, point - true_m)
+        bt, at = (d.beta + sb * deg) / deg, (d.alpha + sa * deg) / deg
+        e1 = _bilinear(d.view_est + (d.view_code if code else 0.0), d.view_beta, d.view_alpha,
+                       bt, at)  # fmt: skip
+        moved = moved + jnp.einsum("nij,nj->ni", R1, e1 - e0)
     # range bias: the cloud moves along the (horizontal) beams to the fruit
     b = p["range_bias_mm"] + p["range_bias_fruit_sd_mm"] * d.z_fruit[:, 0]
     flat = moved * jnp.array([1.0, 1.0, 0.0])
@@ -275,12 +355,18 @@ def _motion_errors(theta: jax.Array, d: _Data, code: bool) -> jax.Array:
 
 
 def apply_motion(table: pd.DataFrame, values: Mapping[str, Any], *, code: bool = False,
-                 seed: int = 0) -> pd.DataFrame:  # fmt: skip
+                 seed: int = 0, view: pd.DataFrame | None = None) -> pd.DataFrame:  # fmt: skip
     """``table`` (:func:`signed_table`) with absolute errors ``ex_mm, ey_mm, ez_mm, total_mm``
     (and the signed ``sx_mm, sy_mm, sz_mm``: estimate minus truth) in nominal P under the
     rigid-motion sources ``values`` (names of :data:`PARAMS`) and the nominal truth; ``code``:
-    the thesis code's cutting-point definition."""
-    d = _Data.of(table, seed)
+    the thesis code's cutting-point definition.
+
+    ``view``: a signed table of the same fruits and methods on a pose grid (e.g. to +-60 deg).
+    Without it the estimate's error moves with the fruit as it was at the set pose. With it the
+    error (in the top link's frame) is read from the grid at the true servo angles (bilinear,
+    linear past the grid's edges): a servo offset also changes what the sensor sees. The
+    mounting tilt is not read from the grid (a rigid motion only)."""
+    d = _Data.of(table, seed, view)
     signed = np.asarray(_motion_errors(jnp.asarray(pack(values), jnp.float32), d, code))
     e = np.abs(signed)
     keep = ["measurement_id", "method", "fruit", "alpha_deg", "beta_deg"]
@@ -417,13 +503,13 @@ def _targets(table, thesis_long, keep):
 
 
 def _residual_fn(table, thesis_long, keep, code, seed, model_sd, spread=False, reading="abs",
-                 n_thesis=10):  # fmt: skip
+                 n_thesis=10, view=None):  # fmt: skip
     """Standardised residuals of the cell statistics. Means: sampling sd ``std / sqrt(n)`` and
     ``model_sd`` in quadrature; with ``spread`` also the cell stds (sampling sd
     ``std / sqrt(2 (n - 1))``, ``model_sd / 2`` in quadrature) and the total's mean and std."""
     if reading not in READINGS:
         raise InputError("reading", reading, f"expected one of {READINGS}")
-    d = _Data.of(table, seed)
+    d = _Data.of(table, seed, view)
     idx, keys, mean, sd = _targets(table, thesis_long, keep)
     if not spread:  # the per-axis means only
         mean[:, 3] = np.nan
@@ -493,6 +579,7 @@ def fit(
     spread: bool = False,
     reading: str = "abs",
     n_rep: int = 1,
+    view: pd.DataFrame | None = None,
 ) -> FitResult:
     """Least-squares fit (optimistix Levenberg-Marquardt) of :data:`PARAMS` to the thesis's
     cell statistics of the cells ``keep(method, beta, alpha)`` selects.
@@ -503,7 +590,8 @@ def fit(
     random-effect stds free (only ``range_bias_mm`` fixed, at 0, by default), over ``n_rep``
     realisations of the random effects (:func:`replicate`). ``model_sd`` (mm) is added in
     quadrature to each cell mean's sampling sd (thesis std / sqrt(10)): the discrepancy the
-    rigid motions cannot explain. ``reading``: :data:`READINGS`.
+    rigid motions cannot explain. ``reading``: :data:`READINGS`. ``view``: as
+    :func:`apply_motion` (the errors read at the true servo angles).
     """
     import optimistix as optx
 
@@ -512,7 +600,9 @@ def fit(
     fixed = dict(fixed)
     if n_rep > 1:
         table = replicate(table, n_rep)
-    residuals, n = _residual_fn(table, thesis_long, keep, code, seed, model_sd, spread, reading)
+    residuals, n = _residual_fn(
+        table, thesis_long, keep, code, seed, model_sd, spread, reading, view=view
+    )
     names = [nm for nm, k, _ in PARAMS for _ in range(k)]
     free = np.array([nm not in fixed for nm in names])
     base = jnp.asarray(pack({**dict(init or {}), **fixed}), jnp.float32)

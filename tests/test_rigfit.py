@@ -208,3 +208,31 @@ def test_shares_from_cells_reproduce_the_thesis_table_3_3_from_its_table_3_2():
     for lim in (25.0, 20.0, 15.0):
         assert s["affine", lim] == pytest.approx(t33.loc[lim, "aff_total_pct"], abs=4.0)
         assert s["rigid", lim] == pytest.approx(t33.loc[lim, "rig_total_pct"], abs=4.0)
+
+
+def test_a_view_table_reads_the_error_at_the_true_servo_angle():
+    # an estimator whose error in the top link's frame is 0.1 mm per degree of beta along x_link
+    t = _table(n_fruits=2)
+    m2p = np.asarray(frames.M_TO_P, float)
+    link, _, _ = rigfit._link_frame(np.deg2rad(t.alpha_deg.to_numpy()),
+                                    np.deg2rad(t.beta_deg.to_numpy()),
+                                    t.l1.to_numpy(), t.l2.to_numpy(), 0.0)  # fmt: skip
+    R0 = m2p.T @ np.asarray(link, float)
+    true_m = (
+        t[["nom_x", "nom_y", "nom_z"]].to_numpy() @ m2p
+        + t[["base_x", "base_y", "base_z"]].to_numpy()
+    )
+    want = np.stack([0.1 * t.beta_deg.to_numpy(), 0 * t.beta_deg, 0 * t.beta_deg], 1)
+    t[["est_x", "est_y", "est_z"]] = true_m + np.einsum("nij,nj->ni", R0, want)
+    assert np.allclose(rigfit._link_errors(t)[0], want, atol=1e-6)
+    # on the grid's own poses (no servo error) the view changes nothing
+    a = rigfit.apply_motion(t, {}, seed=1)
+    b = rigfit.apply_motion(t, {}, seed=1, view=t)
+    assert np.allclose(a[["sx_mm", "sy_mm", "sz_mm"]], b[["sx_mm", "sy_mm", "sz_mm"]], atol=1e-3)
+    # a 10 deg beta servo offset reads the error 10 deg further (1 mm more along x_link),
+    # past the grid's edge by linear extrapolation
+    v = {"servo_bias_deg": (0.0, 10.0)}
+    a = rigfit.apply_motion(t, v, seed=1)
+    b = rigfit.apply_motion(t, v, seed=1, view=t)
+    d = b[["sx_mm", "sy_mm", "sz_mm"]].to_numpy() - a[["sx_mm", "sy_mm", "sz_mm"]].to_numpy()
+    assert np.allclose(np.linalg.norm(d, axis=1), 1.0, atol=2e-3)
