@@ -45,6 +45,45 @@ def test_same_fit_as_frozen_baseline(method, w, estep):
     _close(register(X, Y, method, **kw), baseline.register(X, Y, method, **kw))
 
 
+def test_one_program_for_every_valid_count():
+    """The while loop's dense E-step stops after the last valid target point: targets of one
+    length with valid counts two 256-buckets apart run one compiled program (the first call is
+    the test above's), and each fit is the frozen release's (a program per bucket) within float32
+    tolerance."""
+    from pepperjax.cpd._register import _register_jit
+
+    X, Y, mask = cone_problem(36, seed=3)
+    kw = dict(w=0.0, max_iter=30, tol=0.0, y_mask=mask, estep="dense", differentiable=False)
+    new_programs = []
+    for keep in (1.0, 0.6):
+        xm = mask & (np.random.default_rng(0).random(mask.shape) < keep)
+        before = _register_jit._cached._cache_size()
+        ours = register(X, Y, "rigid", x_mask=xm, **kw)
+        new_programs.append(_register_jit._cached._cache_size() - before)
+        _close(ours, baseline.register(X, Y, "rigid", x_mask=xm, **kw))
+    assert new_programs[1] == 0
+
+
+def test_estep_skipped_trailing_blocks_bit_for_bit():
+    """``n_blocks``: the blocks after it are all masked, and skipping them changes no bit."""
+    import functools
+
+    import jax.numpy as jnp
+
+    from pepperjax.cpd._estep import estep_dense
+
+    rng = np.random.default_rng(5)
+    X = rng.normal(size=(700, 3)).astype(np.float32)
+    Y = (X[:200] + rng.normal(scale=0.1, size=(200, 3))).astype(np.float32)
+    xm = np.arange(700) < 300
+    xm[:300] &= rng.random(300) > 0.1
+    f = jax.jit(functools.partial(estep_dense, block_size=128))
+    args = (jnp.asarray(X), jnp.asarray(xm), jnp.asarray(Y), jnp.ones(200, bool),
+            jnp.float32(0.05), jnp.float32(-np.inf))
+    for a, b in zip(f(*args), f(*args, n_blocks=jnp.int32(3)), strict=True):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+
+
 @pytest.mark.parametrize(("method", "w"), [("rigid", 0.1), ("affine", 0.0)])
 def test_coarse_to_fine_stride_1_resumes_exact_em(method, w):
     """stride 1: two calls (15 + 15 iterations) give the 30 iterations of one exact call (on the

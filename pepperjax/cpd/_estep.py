@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Bool, Float
+from jaxtyping import Array, Bool, Float, Int
 
 __all__ = ["EStats", "auto_block_size", "estep_dense"]
 
@@ -64,6 +64,7 @@ def estep_dense(
     log_c: Float[Array, ""],
     *,
     block_size: int,
+    n_blocks: Int[Array, ""] | None = None,
 ) -> EStats:
     """Exact E-step, blocked over target points.
 
@@ -74,6 +75,12 @@ def estep_dense(
     sigma2 : GMM variance (same units as X squared).
     log_c : log of the outlier constant ``c`` (``-inf`` for ``w = 0``).
     block_size : target points per block (static).
+    n_blocks : int scalar, optional (may be traced)
+        Only the first ``n_blocks`` blocks are evaluated: the caller promises that every later
+        block is all masked. A masked row adds exactly zero to every sum, so the statistics are
+        the same; one compiled program then serves every valid count of a padded shape. The
+        loop bound is dynamic, so reverse-mode differentiation needs ``None`` (a static scan
+        over all blocks).
     """
     n, d = X.shape
     nb = -(-n // block_size)
@@ -126,8 +133,20 @@ def estep_dense(
               xc.reshape(nb, block_size))
     if nb == 1:  # one block: no loop (faster to compile)
         (P1, PX, nll), pt1 = body(init, jax.tree.map(lambda b: b[0], blocks))
-    else:
+    elif n_blocks is None:
         (P1, PX, nll), pt1 = jax.lax.scan(body, init, blocks)
+    else:
+        # the scan's loop with a dynamic trip count: the same body on the same block slices
+        def loop(i, state):
+            carry, out = state
+            blk = jax.tree.map(lambda b: jax.lax.dynamic_index_in_dim(b, i, keepdims=False),
+                               blocks)
+            carry, p = body(carry, blk)
+            return carry, jax.lax.dynamic_update_index_in_dim(out, p, i, 0)
+
+        pt1 = jnp.zeros((nb, block_size), X.dtype)
+        (P1, PX, nll), pt1 = jax.lax.fori_loop(
+            0, jnp.minimum(n_blocks, nb).astype(jnp.int32), loop, (init, pt1))
     n_valid = jnp.sum(x_mask).astype(X.dtype)
     nll = nll + 0.5 * d * n_valid * jnp.log(sigma2)
     return EStats(P1=P1, Pt1=pt1.reshape(-1)[:n], PX=PX, nll=nll)

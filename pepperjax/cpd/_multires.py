@@ -32,10 +32,11 @@ __all__ = ["register_coarse_to_fine"]
 _BUCKET = 256  # subset sizes are rounded up to this (padding masked): few shapes to compile
 
 
-def _subset(P, mask, stride: int):
+def _subset(P, mask, stride: int, fixed: bool = False):
     """Every ``stride``-th valid point (concrete mask; padded with masked copies to a multiple of
-    256 so that subsets of similar size share one compiled program) or every ``stride``-th row
-    (traced)."""
+    256 so that subsets of similar size share one compiled program; ``fixed``: to the size of
+    every ``stride``-th row, so that every subset of a set's length shares one, for an E-step
+    that stops after the last valid point) or every ``stride``-th row (traced)."""
     P = jnp.asarray(P)
     if mask is None:
         return P[::stride], None
@@ -45,7 +46,8 @@ def _subset(P, mask, stride: int):
     nv = len(idx)
     if nv == 0:
         return P[:1], jnp.zeros(1, bool)
-    size = -(-nv // _BUCKET) * _BUCKET
+    count = -(-P.shape[0] // stride) if fixed else nv
+    size = -(-count // _BUCKET) * _BUCKET
     idx = np.concatenate([idx, np.full(size - nv, idx[0])])
     return P[idx], jnp.asarray(np.arange(size) < nv)
 
@@ -94,7 +96,12 @@ def register_coarse_to_fine(
     if coarse_iter == 0:
         return register(X, Y, method, max_iter=max_iter, x_mask=x_mask, y_mask=y_mask,
                         sigma2=sigma2, **kwargs)
-    Xs, xms = _subset(X, x_mask, stride)
+    # the while loop's dense E-step (tol > 0) stops after the last valid target point
+    diff, tol = kwargs.get("differentiable"), kwargs.get("tol", 1e-5)
+    while_loop = diff is False or (diff is None and not isinstance(tol, jax.core.Tracer)
+                                   and float(np.asarray(tol)) > 0.0)
+    dense = kwargs.get("estep", "dense") == "dense"
+    Xs, xms = _subset(X, x_mask, stride, fixed=while_loop and dense)
     Ys, yms = _subset(Y, y_mask, stride)
     coarse = register(Xs, Ys, method, max_iter=coarse_iter, x_mask=xms, y_mask=yms,
                       sigma2=sigma2, **kwargs)

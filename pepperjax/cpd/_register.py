@@ -183,8 +183,11 @@ def register(
     x_mask, y_mask : (N,), (M,) bool, optional
         False marks padding: such points get zero weight everywhere (in P, in the counts N, M,
         in sigma2); their coordinates may be anything, even NaN. Concrete (non-traced) masks
-        of more than 1024 points are applied before jit: masked points are dropped (count
-        rounded up to 256), so they cost no time.
+        of more than 1024 points are applied before jit, so masked points cost no time:
+        masked model points are dropped (count rounded up to 256); valid target points are
+        moved first and, in the ``lax.while_loop`` path with the dense E-step, the E-step
+        stops after the last of them, so one compiled program serves every valid count of a
+        target length (elsewhere masked target points are dropped as the model's).
     block_size : int, optional
         Target points per E-step block (static); default from N, M (a (block, M) kernel slice of
         ~2^20 entries). The N x M matrix is never built.
@@ -254,7 +257,9 @@ def register(
     X, Y, x_mask, y_mask, w, tol, sigma2, opts = _validate(
         X, Y, method, w, max_iter, tol, sigma2, x_mask, y_mask, block_size, normalize,
         differentiable, batched=False, estep=estep)
-    X, x_mask = _compact(X, x_mask)
+    # the while loop's dense E-step runs only the blocks up to the last valid target point, so
+    # the targets keep their length (valid points first): one program for every valid count
+    X, x_mask = _compact(X, x_mask, keep_length=not opts.differentiable and opts.estep == "dense")
     Y, y_mask = _compact(Y, y_mask)
     return _register_jit(X, Y, x_mask, y_mask, w, tol, sigma2, opts)
 
@@ -262,10 +267,13 @@ def register(
 _BUCKET = 256
 
 
-def _compact(P, mask):
-    """With a concrete mask, drop masked points before jit (the E-step then spends nothing on
-    them); the count is rounded up to a multiple of 256 so that few shapes get compiled.
-    Small sets (<= 1024 points) are left as they are."""
+def _compact(P, mask, keep_length: bool = False):
+    """With a concrete mask, move the valid points first and drop the masked ones before jit
+    (the E-step then spends nothing on them); the count is rounded up to a multiple of 256 so
+    that few shapes get compiled. ``keep_length``: pad to the full length (rounded up to 256)
+    instead, for an E-step that stops after the last valid point: one shape for every count.
+    Small sets (<= 1024 points) and sets whose rounded count is not smaller are left as they
+    are."""
     if not _is_concrete(mask) or mask.shape[0] <= 4 * _BUCKET:
         return P, mask
     m = np.asarray(mask)
@@ -273,6 +281,8 @@ def _compact(P, mask):
     size = min(m.shape[0], max(_BUCKET, -(-nv // _BUCKET) * _BUCKET))
     if nv == 0 or size >= m.shape[0]:
         return P, mask
+    if keep_length:
+        size = -(-m.shape[0] // _BUCKET) * _BUCKET
     idx = np.flatnonzero(m)
     idx = np.concatenate([idx, np.full(size - nv, idx[0])])
     return P[idx], jnp.asarray(np.arange(size) < nv)
@@ -406,6 +416,12 @@ def _register_core(
         n_over = max(1, round(_OVERFLOW_FRACTION * nbx))
         cxs, rxs, exs = tile_spheres(Xn.reshape(nbx, _TILE, 3), x_mask.reshape(nbx, _TILE))
         cys, rys, eys = tile_spheres(Yn.reshape(nby, _TILE, 3), y_mask.reshape(nby, _TILE))
+    n_blocks = None
+    if not opts.differentiable and not use_trunc:
+        # blocks after the last valid target point are all masked (they add exactly zero):
+        # the while loop's E-step skips them, a loop bound reverse mode could not differentiate
+        last = jnp.max(jnp.where(x_mask, jnp.arange(n, dtype=jnp.int32), -1))
+        n_blocks = (last + block) // block
     log_w = jnp.log(w) - jnp.log1p(-w) + jnp.log(jnp.maximum(ny, 1.0)) - jnp.log(
         jnp.maximum(nx, 1.0))
 
@@ -423,7 +439,8 @@ def _register_core(
                                         n_overflow=n_over),
                 lambda: estep_dense(Xn, x_mask, TY, y_mask, st.sigma2, log_c, block_size=block))
         else:
-            es = estep_dense(Xn, x_mask, TY, y_mask, st.sigma2, log_c, block_size=block)
+            es = estep_dense(Xn, x_mask, TY, y_mask, st.sigma2, log_c, block_size=block,
+                             n_blocks=n_blocks)
         ntol = jax.lax.stop_gradient(
             jnp.abs(es.nll - st.nll) / jnp.maximum(jnp.abs(es.nll), tiny))
         T, s2_new = mstep(moments(Xn, Yn, es))
