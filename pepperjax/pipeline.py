@@ -588,8 +588,10 @@ def estimate_batch(
             if base is None:
                 base = prepare(m, cfg, mth)
                 prep = base
+                # the other methods start from the prepared state (not from this one's fit)
+                start = replace(base.estimate, timings_s=dict(base.estimate.timings_s))
             else:
-                est = replace(base.estimate, method=mth, timings_s=dict(base.estimate.timings_s))
+                est = replace(start, method=mth, timings_s=dict(start.timings_s))
                 prep = _Prepared(est, base.X, base.x_mask, base.scene)
             out.append(prep.estimate)
             if prep.X is None:

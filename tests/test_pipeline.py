@@ -83,6 +83,21 @@ def test_one_bad_measurement_does_not_stop_a_batch(dataset, upright):
     assert all(e.status == "ok" for e in out[1:])
 
 
+def test_each_method_starts_from_the_prepared_measurement(upright, monkeypatch):
+    """The second method's estimate does not carry the first one's fit or stage timings."""
+    seen, register_one = [], pipeline._register_one
+
+    def spy(prep, cfg):
+        seen.append((prep.estimate.method, prep.estimate.result, set(prep.estimate.timings_s)))
+        return register_one(prep, cfg)
+
+    monkeypatch.setattr(pipeline, "_register_one", spy)
+    out = pipeline.estimate_batch([upright], CFG, ["affine", "rigid"])
+    assert [s[0] for s in seen] == ["affine", "rigid"] and all(e.status == "ok" for e in out)
+    assert seen[1][1] is None and seen[1][2] == seen[0][2]  # no "cpd", "stem", "compile"
+    assert "cpd" not in seen[0][2]
+
+
 @pytest.mark.slow
 def test_batch_equals_loop(dataset):
     ms = list(dataset)
