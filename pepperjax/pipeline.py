@@ -328,6 +328,14 @@ def prepare(measurement: Any, cfg: PipelineConfig, method: str | None = None) ->
                 f"{info.n_clusters} clusters, second/largest = {info.second_ratio:.2f}; "
                 "fitting the largest"
             )
+        pick = getattr(cfg.model, "pick_cluster", None)
+        if pick is not None and info.n_clusters > 1:  # a model that picks the cluster it fits best
+            k = int(pick(seg, labels))
+            if k >= 0 and k != info.label:
+                cluster = seg[labels == k]
+                est.n_cluster = len(cluster)
+                note = f"cluster {k} ({len(cluster)} points) fits the model best, not the largest"
+                est.reason = est.reason.replace("fitting the largest", note) or note
         width = _cross_width(cluster)
         if width > c.merged_width_mm:
             est.status = Status.DBSCAN_MERGED
