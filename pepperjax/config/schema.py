@@ -165,6 +165,8 @@ class SuperellipsoidConf:
     extent_margin_mm: float = 2.0
     extent_sd_mm: float = 0.0
     tol: float = 1e-4
+    cluster_pick_min_points: int = 0
+    cluster_pick_min_share: float = 0.15
     grid: int = 50
     delta: float = 10.0
 
