@@ -12,7 +12,8 @@ shipped ``configs/model/*.yaml``).
 
 Prints the pipeline's own stage timings (wall, compilation excluded): registration (CPD + shape
 fit + stem) and the whole measurement, medians per model and their ratios against the cone
-(rigid CPD).
+(rigid CPD), and the mean per measurement (the superellipsoid's cluster choice runs only in
+scenes with several clusters, which a median hides).
 """
 
 from __future__ import annotations
@@ -56,11 +57,13 @@ def main(seed: int = 5, n_fruits: int = 3, n_meas: int = 30, dataset: str = "ang
     print(f"{len(ms)} measurements ({dataset} seed {seed} {extra}, rig=ideal, grid 50), "
           "wall medians")
     print("| model | registration [s] | per measurement [s] | registration / cone rigid |"
-          " per measurement / cone rigid |")
-    print("|---|---|---|---|---|")
+          " per measurement / cone rigid | mean per measurement [s] | mean / cone rigid |")
+    print("|---|---|---|---|---|---|---|")
+    m_tot = np.mean(total["cone rigid"])
     for k in cases:
-        r, t = np.median(reg[k]), np.median(total[k])
-        print(f"| {k} | {r:.3f} | {t:.3f} | {r / b_reg:.2f} | {t / b_tot:.2f} |")
+        r, t, mt = np.median(reg[k]), np.median(total[k]), np.mean(total[k])
+        print(f"| {k} | {r:.3f} | {t:.3f} | {r / b_reg:.2f} | {t / b_tot:.2f} | {mt:.3f} |"
+              f" {mt / m_tot:.2f} |")
 
 
 if __name__ == "__main__":

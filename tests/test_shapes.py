@@ -298,6 +298,28 @@ def test_estimate_with_the_superellipsoid_and_its_laplace_posterior(tiny_angle_t
     assert 0.1 < np.sqrt(np.diag(C)).max() < 30.0
     assert 0.0 <= r["p_capture"] <= 1.0
 
+@pytest.mark.slow
+def test_the_model_picks_the_fruit_cluster_over_a_larger_leaf():
+    """A fruit's visible half (500 points) behind a flat leaf patch (900 points, nearer the
+    sensor): the shipped model fits both from their principal axes and picks the fruit; off,
+    or with one qualifying cluster, it leaves the choice to the pipeline (-1). The fits are the
+    shipped model's, at the padded size of the posterior test's fit (one compiled program)."""
+    from pepperjax.config import compose, pipeline_config, to_plain
+
+    model = pipeline_config(to_plain(compose("estimate", ["model=superellipsoid"]))).model
+    rng = np.random.default_rng(5)
+    Y, ym = Superellipsoid(**_TRUE).grid(50)
+    fruit = np.asarray(Y)[np.asarray(ym)]
+    fruit = fruit[rng.choice(len(fruit), 500, replace=False)] + [350.0, 0.0, -40.0]
+    uv = rng.uniform([-30.0, -25.0], [30.0, 25.0], size=(900, 2))
+    leaf = np.column_stack([300.0 + rng.normal(0.0, 0.5, 900), uv[:, 0], uv[:, 1]])
+    P = np.concatenate([leaf, fruit + rng.normal(0.0, 0.5, fruit.shape)]).astype(np.float32)
+    labels = np.repeat([0, 1], [900, 500])
+    assert superellipsoid_model().pick_cluster(P, labels) == -1  # off by default
+    assert model.pick_cluster(P, np.where(labels == 1, -1, 0)) == -1  # one cluster only
+    assert model.pick_cluster(P, labels) == 1
+
+
 # --- the Laplace posterior of the joint fit ---------------------------------------------------
 
 

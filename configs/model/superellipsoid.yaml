@@ -20,6 +20,12 @@ n_eff: 30.0       # effective number of independent cluster points (the prior's 
 extent_margin_mm: 1.0
 extent_sd_mm: 1.0
 tol: 1.0e-3       # Levenberg-Marquardt rtol and atol (1e-4 before: the same errors on training, half the time)
+# cluster choice: with several DBSCAN clusters of at least this many points and this share of the
+# largest, the model is fitted to each and the pipeline fits the one with the lowest fit loss (an
+# occluding leaf can outnumber the fruit's points). Chosen on greenhouse training seed 11 (60 scenes):
+# it fitted the fruit instead of a leaf in 4 scenes and chose a wrong cluster in none (docs/fruit_models.md).
+cluster_pick_min_points: 100
+cluster_pick_min_share: 0.15
 # posterior=laplace: sd (depth, side, axis of the fruit, mm) of the constant discrepancy term added
 # to the Laplace posterior of pose and shape, and a factor on that posterior's sds. Fitted on the
 # training angle tests through `pepperjax estimate ... posterior=laplace` (seeds 1, 2, 3 with 2, 3,

@@ -6,6 +6,13 @@ the cone) with one more method, :meth:`JointSuperellipsoid.refine`: the pipeline
 CPD's transform and the gridded target and uses the fitted shape and rigid pose it returns for
 the cutting point (eq. 3-22..3-24 with the fitted shape's top, ``s = 1``).
 
+Cluster choice (:meth:`JointSuperellipsoid.pick_cluster`, on in ``model=superellipsoid``). When
+the target segment's points fall into several DBSCAN clusters, the largest is not always the
+fruit: an occluding leaf in front of it can give more points. The model fits itself to every
+cluster of comparable size (from a start on the cluster's principal axis) and the pipeline fits
+the one whose fit loss (the joint fit's objective: robust misfit, extent and shape prior) is
+lowest.
+
 Shape prior (:data:`TWIN_PRIOR`): the mean and spread of the superellipsoids fitted, pose fixed
 in frame F, to dense surface samples of 40 fruits of the digital twin's population (20 ``piman``
 and 20 ``bell`` shapes of :func:`pepperjax.sim.fruits.sample_population`, keys 1000 and 1001,
@@ -70,6 +77,9 @@ class JointSuperellipsoid(eqx.Module):
         not reach past the points' soft ends along the axis by more than the margin.
     tol : float
         The fit's Levenberg-Marquardt ``rtol`` and ``atol``.
+    cluster_pick : (min_points, min_share) or None
+        Clusters :meth:`pick_cluster` compares: at least ``min_points`` points and
+        ``min_share`` of the largest cluster's (None: the pipeline keeps the largest).
     """
 
     prior: ShapePrior
@@ -80,6 +90,7 @@ class JointSuperellipsoid(eqx.Module):
     posterior_scale: float = eqx.field(static=True, default=1.0)
     extent: tuple[float, float, float] | None = eqx.field(static=True, default=None)
     tol: float = eqx.field(static=True, default=1e-4)
+    cluster_pick: tuple[int, float] | None = eqx.field(static=True, default=None)
 
     @property
     def mean(self) -> Superellipsoid:
@@ -125,6 +136,54 @@ class JointSuperellipsoid(eqx.Module):
             extent=self.extent, rtol=self.tol, atol=self.tol,
         )  # fmt: skip
         return fit, X, mask
+
+    def axis_start(self, points: Float[ArrayLike, "N 3"]) -> Transform:
+        """A start for the fit without CPD: :attr:`mean` with its axis on the points' principal
+        axis (pointing up, ``+z`` of frame M), its visible half (``x < 0`` of frame F) towards
+        the sensor (``-x`` of frame M), and its mid-length surface point at the points' centroid
+        (the centre ``0.7 a`` behind it)."""
+        P = np.asarray(points, float)
+        c = P.mean(axis=0)
+        _, V = np.linalg.eigh((P - c).T @ (P - c))
+        u = V[:, -1] if V[2, -1] >= 0 else -V[:, -1]
+        away = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.99 else np.array([0.0, 0.0, 1.0])
+        ex = away - (away @ u) * u
+        ex /= np.linalg.norm(ex)
+        R = np.stack([ex, np.cross(u, ex), u], axis=1)
+        t = c - R @ np.array([-0.7 * float(self.mean.a), 0.0, 0.5 * float(self.mean.length)])
+        return Transform.similarity(jnp.asarray(R, jnp.float32), jnp.ones((), jnp.float32),
+                                    jnp.asarray(t, jnp.float32))
+
+    def pick_cluster(self, points: Float[ArrayLike, "N 3"], labels: ArrayLike) -> int:
+        """The DBSCAN label (of ``labels``, one per row of ``points``, -1 noise) of the cluster
+        this model fits best, or -1 (keep the largest) when :attr:`cluster_pick` is None or
+        fewer than two clusters qualify (module docstring).
+
+        Each qualifying cluster (:attr:`cluster_pick`), at most 1024 of its points (evenly
+        strided; the fit's padded size, so no new compilation), is fitted from
+        :meth:`axis_start` as :meth:`refine` fits; the lowest loss wins (non-finite: never).
+        """
+        if self.cluster_pick is None:
+            return -1
+        P = np.asarray(points, np.float32)
+        lab = np.asarray(labels)
+        if lab.shape != P.shape[:1] or not np.any(lab >= 0):
+            return -1
+        sizes = np.bincount(lab[lab >= 0])
+        min_points, min_share = self.cluster_pick
+        cand = np.flatnonzero((sizes >= min_points) & (sizes >= min_share * sizes.max()))
+        if len(cand) < 2:
+            return -1
+        losses = []
+        for k in cand:
+            Q = P[lab == k]
+            Q = Q[:: -(-len(Q) // 1024)]
+            fit, _, _ = self.refine_fit(self.axis_start(Q), Q)
+            loss = float(fit.loss)
+            losses.append(loss if np.isfinite(loss) else np.inf)
+        if not np.isfinite(min(losses)):
+            return -1
+        return int(cand[int(np.argmin(losses))])
 
     def refine(
         self, transform: Transform, points: Float[ArrayLike, "N 3"]
@@ -200,6 +259,8 @@ def superellipsoid_model(
     extent_margin_mm: float = 2.0,
     extent_sd_mm: float = 0.0,
     tol: float = 1e-4,
+    cluster_pick_min_points: int = 0,
+    cluster_pick_min_share: float = 0.15,
 ) -> JointSuperellipsoid:
     """A :class:`JointSuperellipsoid` from flat settings (the ``model=superellipsoid`` config).
 
@@ -208,6 +269,9 @@ def superellipsoid_model(
     log length``) and ``sd_shape`` (of the exponents' and taper's coordinates) override its
     spread. ``extent_sd_mm`` > 0 turns on the fit's extent term (margin ``extent_margin_mm``,
     soft ends over 1 mm; 0: off); ``tol`` the fit's ``rtol`` and ``atol``.
+    ``cluster_pick_min_points`` > 0 turns on :meth:`JointSuperellipsoid.pick_cluster` among the
+    clusters of at least that many points and ``cluster_pick_min_share`` of the largest (0: off,
+    the pipeline fits the largest cluster).
     """
     given = {"a": a, "b": b, "length": length, "e1": e1, "e2": e2, "taper": taper}
     base = TWIN_PRIOR.model
@@ -230,9 +294,16 @@ def superellipsoid_model(
     extent = (float(extent_margin_mm), float(extent_sd_mm), 1.0) if extent_sd_mm > 0 else None
     if not (np.isfinite(tol) and tol > 0):
         raise InputError("tol", tol, "must be a positive finite number")
+    if int(cluster_pick_min_points) != cluster_pick_min_points or cluster_pick_min_points < 0:
+        raise InputError("cluster_pick_min_points", cluster_pick_min_points,
+                         "must be a whole number >= 0")
+    if not (np.isfinite(cluster_pick_min_share) and 0 <= cluster_pick_min_share <= 1):
+        raise InputError("cluster_pick_min_share", cluster_pick_min_share, "must be in [0, 1]")
+    pick = ((int(cluster_pick_min_points), float(cluster_pick_min_share))
+            if cluster_pick_min_points > 0 else None)
     return JointSuperellipsoid(ShapePrior(mean, jnp.asarray(sd)), float(noise_mm),
                                float(loss_scale_mm), float(n_eff), disc, float(posterior_scale),
-                               extent, float(tol))
+                               extent, float(tol), pick)
 
 
 def fruit_surface_samples(fruit: Any, spacing_mm: float = 1.5, n_max: int = 3000,
