@@ -22,11 +22,17 @@ pycpd / ours from the same process, the fit error against the truth, the largest
 ``R``, ``s``, ``t`` from the baseline, and the compiled program's temporary buffer size (XLA
 ``memory_analysis``: the blocked E-step's working set, independent of N x M).
 
+``--counts``: instead, the compile cost of many targets of one length with different valid
+counts (the pipeline's case: a gridded target, masked), in the pipeline's ``while_loop`` path
+(``tol=1e-5``): the first calls (compile included) and warm calls of ours and the baseline,
+alternating, and how many programs each compiled.
+
 Usage::
 
     nice -n 5 .venv/bin/python experiments/benchmark_cpd.py               # w = 0, 50 and 100
     nice -n 5 .venv/bin/python experiments/benchmark_cpd.py --w 0.1       # the pipeline's w
     nice -n 5 .venv/bin/python experiments/benchmark_cpd.py --pycpd-100   # pycpd at 100 (minutes)
+    nice -n 5 .venv/bin/python experiments/benchmark_cpd.py --counts --sizes 50 --w 0.1
 """
 
 from __future__ import annotations
@@ -117,7 +123,10 @@ def _temp_bytes(module, method, X, Y, mask, w, opts) -> float:
     args = R._validate(X.astype(np.float32), Y.astype(np.float32), method, w, N_ITER, 0.0, None,
                        mask, mask, None, True, False, batched=False, estep=est, **extra)
     Xc, Yc, xm, ym, w_, tol, s2, o = args
-    Xc, xm = R._compact(Xc, xm)
+    try:  # ours keeps the target's length in the while-loop path (the run's program)
+        Xc, xm = R._compact(Xc, xm, keep_length=not o.differentiable and o.estep == "dense")
+    except TypeError:  # the baseline drops masked points by buckets
+        Xc, xm = R._compact(Xc, xm)
     Yc, ym = R._compact(Yc, ym)
     try:
         comp = R._register_jit.lower(Xc, Yc, xm, ym, w_, tol, s2, o).compile()
@@ -252,9 +261,64 @@ def run_case(method: str, n: int, repeats: int, w: float, peers: bool) -> dict:
     return out
 
 
-def spawn(method: str, n: int, repeats: int, w: float, peers: bool) -> dict:
+COUNT_KEEP = (1.0, 0.85, 0.7, 0.55, 0.4)  # shares of the valid target points kept (--counts)
+
+
+def counts_case(method: str, n: int, w: float) -> dict:
+    """Ours and the baseline on targets of one length with several valid counts, alternating
+    (a fresh process): first calls (compile included), then warm calls; programs compiled."""
+    import jax
+
+    import pepperjax.cpd as ours
+    import pepperjax.cpd._baseline as baseline
+    from pepperjax.cpd import _register
+
+    X, Y, mask, *_ = problem(n)
+    Xf, Yf = X.astype(np.float32), Y.astype(np.float32)
+    drop = np.random.default_rng(1).random(mask.shape)
+    cache = {"ours": _register._register_jit._cached,
+             "baseline": baseline._register._register_jit._cached}
+    mods = {"ours": ours, "baseline": baseline}
+    before = {k: c._cache_size() for k, c in cache.items()}
+    first = {k: [] for k in mods}
+    warm = {k: [] for k in mods}
+    valid = []
+    for phase in (first, warm):
+        for keep in COUNT_KEEP:
+            xm = mask & (drop < keep)
+            if phase is first:
+                valid.append(int(xm.sum()))
+            for k, mod in mods.items():
+                def once(mod=mod, xm=xm):
+                    return jax.block_until_ready(mod.register(
+                        Xf, Yf, method, w=w, max_iter=N_ITER, tol=1e-5, x_mask=xm, y_mask=mask))
+                phase[k].append(_time(once)[0][1])
+    return {"method": method, "n": n, "valid": valid, "load": os.getloadavg()[0],
+            "programs": {k: c._cache_size() - before[k] for k, c in cache.items()},
+            "first_cpu_s": {k: float(sum(v)) for k, v in first.items()},
+            "warm_cpu_s": {k: float(sum(v)) for k, v in warm.items()}}
+
+
+def print_counts(results: list[dict]) -> None:
+    print(f"{'grid':>7} {'method':>7} {'valid counts':>28} | {'programs':>13} "
+          f"{'first calls CPU s':>21} {'warm CPU s':>15} (ours / baseline)")
+    for r in results:
+        p, f, wm = r["programs"], r["first_cpu_s"], r["warm_cpu_s"]
+        print(f"{r['n']:>3}x{r['n']:<3} {r['method']:>7} {r['valid']!s:>28} | "
+              f"{p['ours']:>5} / {p['baseline']:<5} "
+              f"{f['ours']:6.2f} / {f['baseline']:6.2f} {f['ours'] / f['baseline']:5.2f} "
+              f"{wm['ours']:5.2f} / {wm['baseline']:5.2f} {wm['ours'] / wm['baseline']:4.2f} "
+              f"(load {r['load']:.1f})")
+    print("first calls: the sum over the valid counts of each first call (compile and run), "
+          "CPU s of the process; warm: a second call of each; programs: registration programs "
+          "compiled")
+
+
+def spawn(method: str, n: int, repeats: int, w: float, peers: bool,
+          counts: bool = False) -> dict:
     cmd = [sys.executable, "-m", "experiments.benchmark_cpd", "--case", method, str(n),
            "--repeats", str(repeats), "--w", str(w)] + (["--peers"] if peers else [])
+    cmd += ["--counts"] if counts else []
     env = dict(os.environ, JAX_PLATFORMS=os.environ.get("JAX_PLATFORMS", "cpu"))
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False, cwd=root)
@@ -310,9 +374,14 @@ def main() -> None:
     ap.add_argument("--w", type=float, default=0.0,
                     help="outlier weight for all (0: the target's setting; 0.1: the pipeline's)")
     ap.add_argument("--json", help="also write the results here")
+    ap.add_argument("--counts", action="store_true",
+                    help="compile cost over valid counts of one target length (see above)")
     args = ap.parse_args()
     if args.case:
         method, n = args.case
+        if args.counts:
+            print(json.dumps(counts_case(method, int(n), args.w)))
+            return
         print(json.dumps(run_case(method, int(n), args.repeats, args.w, args.peers)))
         return
     print(f"# cpu count {os.cpu_count()}, XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}, "
@@ -320,10 +389,10 @@ def main() -> None:
     results = []
     for n in args.sizes:
         for method in args.methods:
-            peers = not args.no_peers and (n <= 50 or args.pycpd_100)
-            results.append(spawn(method, n, args.repeats, args.w, peers))
+            peers = not args.no_peers and (n <= 50 or args.pycpd_100) and not args.counts
+            results.append(spawn(method, n, args.repeats, args.w, peers, args.counts))
             print(f"# done {method} {n}x{n} (load {os.getloadavg()[0]:.1f})", flush=True)
-    print_table(results)
+    (print_counts if args.counts else print_table)(results)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=1)
