@@ -88,7 +88,8 @@ class VisionParams:
         Largest glare region (px at 1280 x 720, after the dilation) that is filled. A larger
         region is not glare on a fruit but an object overexposed by the LED (a leaf close to the
         camera): it is neither filled nor part of any fruit segment. None (the thesis): every
-        region is filled.
+        region is filled; ``inf`` the same. The apps' config leaves it unset, which means 12000
+        on every rig but the thesis's (:func:`pepperjax.config.pipeline_config`).
     s_low, s_high : float
         Saturation window ``s_low < S <= s_high``. 0.5 and 1 (the code's ``s < 1.1``).
     min_area_px : float
@@ -157,9 +158,7 @@ class VisionParams:
             v = getattr(self, name)
             if not np.isfinite(v) or v < 0:
                 raise InputError(name, v, "must be a finite non-negative number")
-        if self.hotspot_max_area is not None and not (
-            np.isfinite(self.hotspot_max_area) and self.hotspot_max_area > 0
-        ):
+        if self.hotspot_max_area is not None and not self.hotspot_max_area > 0:
             raise InputError(
                 "hotspot_max_area", self.hotspot_max_area, "must be None or a positive area"
             )
@@ -189,7 +188,9 @@ class VisionParams:
             hotspot_dilate=dil if dil % 2 == 1 else dil + 1,
             min_area_px=max(0, round(self.min_area_px * sa)),
             hotspot_max_area=(
-                None if self.hotspot_max_area is None else max(1, round(self.hotspot_max_area * sa))
+                None
+                if self.hotspot_max_area is None or not np.isfinite(self.hotspot_max_area)
+                else max(1, round(self.hotspot_max_area * sa))
             ),
             open_radius=max(0, round(self.open_radius * sx)),
             row_tolerance_px=self.row_tolerance_px * sy,

@@ -5,7 +5,7 @@ background_open_radius: 5.0
 background_min_area: 2000.0
 hotspot_gray: 0.85
 hotspot_dilate: 11.0
-hotspot_max_area: null  # px; a larger glare region is an overexposed object (a leaf near the LED), not filled, not fruit; null: every region filled (thesis)
+hotspot_max_area: null  # px; a larger glare region is an overexposed object (a leaf near the LED), not filled, not fruit; null: 12000, rig=thesis: every region filled (thesis); .inf: every region filled
 s_low: 0.5
 s_high: 1.0
 min_area_px: 7000.0

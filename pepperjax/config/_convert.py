@@ -222,7 +222,9 @@ def pipeline_config(cfg: Mapping[str, Any], method: str | None = None) -> Pipeli
     if not cpd.w < 1.0:
         raise ConfigError("cpd.w", cpd.w, "must be in [0, 1)")
     return PipelineConfig(
-        vision=_with_registration_row(vision_params(_get(cfg, "vision", "", None)), cfg),
+        vision=_with_glare_limit(
+            _with_registration_row(vision_params(_get(cfg, "vision", "", None)), cfg), cfg
+        ),
         cloud=cloud,
         cpd=cpd,
         model=model,
@@ -243,6 +245,24 @@ def _with_registration_row(params: Any, cfg: Mapping[str, Any]) -> Any:
 
     row = profiles.from_config(dict(rig)).registration_row_px
     return params if row is None else dataclasses.replace(params, centre_row_px=float(row))
+
+
+# vision.hotspot_max_area unset: the largest glare region the estimator fills on every rig but the
+# thesis's (px at 1280 x 720; larger: a leaf overexposed by the LED). Chosen on the training
+# greenhouse seeds by the misses it removes; above the largest glare of the angle test (9552 px).
+TWIN_HOTSPOT_MAX_AREA = 12000
+
+
+def _with_glare_limit(params: Any, cfg: Mapping[str, Any]) -> Any:
+    """``vision.hotspot_max_area`` unset: every glare region filled for rig=thesis (the thesis's
+    recognition chain), else :data:`TWIN_HOTSPOT_MAX_AREA`; ``inf`` fills every region on any
+    rig."""
+    if params.hotspot_max_area is not None:
+        return params
+    rig = cfg.get("rig") if isinstance(cfg, Mapping) else None
+    if rig is not None and str(dict(rig).get("name", "ideal")) == "thesis":
+        return params
+    return dataclasses.replace(params, hotspot_max_area=TWIN_HOTSPOT_MAX_AREA)
 
 
 def _launch_dir() -> Path:
