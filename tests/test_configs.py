@@ -118,6 +118,7 @@ def test_schema_refuses_bad_overrides(override, needle):
     [
         ("model.grid=2", "model.grid"),
         ("model.r_top=-1", "model.r_top"),
+        ("model.r_top=0", "model.r_top"),  # the model's own range check, named as the key
         ("cpd.method=nonrigid", "cpd.method"),
         ("cpd.w=1.5", "cpd.w"),
         ("cloud.segment_mode=box", "cloud.segment_mode"),
@@ -127,6 +128,16 @@ def test_schema_refuses_bad_overrides(override, needle):
 def test_range_checks_name_the_key(override, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         pipeline_config(to_plain(_compose("estimate", [override])))
+
+
+def test_model_switches_may_be_zero():
+    """Settings whose 0 means "off" (not dimensions) pass the config and reach the model."""
+    over = ["model=superellipsoid", "model.extent_sd_mm=0", "model.cluster_pick_min_points=0"]
+    model = pipeline_config(to_plain(_compose("estimate", over))).model
+    assert model.cluster_pick is None and model.extent is None
+    with pytest.raises(ConfigError, match=r"model\.extent_sd_mm"):
+        bad = ["model=superellipsoid", "model.extent_sd_mm=-1"]
+        pipeline_config(to_plain(_compose("estimate", bad)))
 
 
 def test_no_dead_keys():

@@ -174,13 +174,15 @@ _PIPELINE_KEYS = ("grid", "delta")  # model.grid, model.delta: pipeline settings
 
 def fruit_model(section: Mapping[str, Any] | None) -> Any:
     """The fruit model of the ``model`` group (its ``_target_``: ``TruncatedCone``,
-    ``HalfEllipsoid``, ...), every dimension checked to be > 0 mm."""
+    ``HalfEllipsoid``, ...). Every scalar setting must be a finite number; its range is the
+    model's own check (dimensions > 0 mm; switches such as ``extent_sd_mm`` may be 0), raised
+    as a :class:`ConfigError` named ``model.<key>``."""
     values = {k: v for k, v in (section or {}).items() if k not in _PIPELINE_KEYS}
     if "_target_" not in values:
         raise ConfigError("model._target_", None, "missing: choose model=cone|half_ellipsoid")
     for key, v in values.items():
-        if not key.startswith("_") and not isinstance(v, (Mapping, list, tuple)):
-            _num("model", key, v, float, 1e-3)
+        if not key.startswith("_") and not isinstance(v, (Mapping, list, tuple)) and v is not None:
+            _num("model", key, v, float)
     return instantiate(values, "model")
 
 
