@@ -24,7 +24,7 @@ tol: 1.0e-3       # Levenberg-Marquardt rtol and atol (1e-4 before: the same err
 # largest, the model is fitted to each and the pipeline fits the one with the lowest fit loss (an
 # occluding leaf can outnumber the fruit's points). Chosen on greenhouse training seed 11 (60 scenes):
 # it fitted the fruit instead of a leaf in 4 scenes and chose a wrong cluster in none (docs/fruit_models.md).
-# Off: a size above any cluster's (e.g. 1000000; the config takes no 0 here).
+# Off: 0 (the pipeline fits the largest cluster, as for the cone).
 cluster_pick_min_points: 100
 cluster_pick_min_share: 0.15
 # posterior=laplace: sd (depth, side, axis of the fruit, mm) of the constant discrepancy term added
