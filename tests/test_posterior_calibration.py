@@ -438,3 +438,5 @@ def test_cross_validation_prefers_the_informative_features():
     assert set(cv["scenario"]) == {"all", "worst", "rest"}
     with pytest.raises(InputError, match="three"):
         calibration.cross_validate(train[train["dataset"] != "seed9"], {"x0": {}})
+    with pytest.raises(InputError, match="featurez"):  # a candidate's setting must be run_study's
+        calibration.cross_validate(train, {"typo": {"featurez": FEATURES[:1]}})

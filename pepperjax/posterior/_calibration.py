@@ -28,6 +28,8 @@ The table holds everything the fits need, so they rerun in seconds from its parq
 from __future__ import annotations
 
 import dataclasses
+import functools
+import inspect
 import math
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
@@ -530,31 +532,13 @@ def run_study(
     terms = fit_terms(
         train, features=features, ridge=ridge, level=level, n_groups=n_groups, tails=tails
     )
-    rules = {}
-    if touch_rule == "miss_model":
-        rules = fit_rules(
-            train,
-            features=tuple(miss_features or features),
-            c=miss_c,
-            cost_miss=cost_miss,
-            cost_check=cost_check,
-            radius=radius,
-            caught=miss_caught,
-        )
+    rules = _touch_rules(train, touch_rule, tuple(miss_features or features), miss_c,
+                         cost_miss, cost_check, radius, miss_caught)  # fmt: skip
     thresholds: dict[str, float] = {}
     evaluated, cov_parts, touch_parts = {}, [], []
     for kind in ("constant", "scale_model"):
         chosen = {m: t[kind] for m, t in terms.items()}
-        tr = evaluate(train, chosen, radius=radius)
-        th = {
-            m: choose_threshold(
-                g["p_capture"].to_numpy(float),
-                (g["err_mm"] > radius).to_numpy(bool),
-                cost_miss=cost_miss,
-                cost_check=cost_check,
-            )
-            for m, g in tr[tr["status"] == "ok"].groupby("cpd_method")  # the rest: checked
-        }
+        th = _thresholds(evaluate(train, chosen, radius=radius), radius, cost_miss, cost_check)
         kind_rules = rules if kind == "scale_model" else {}
         if kind == "scale_model":
             thresholds = th
@@ -600,45 +584,66 @@ def _least_sent(ev: pd.DataFrame, radius: float, share: float) -> float:
     return best
 
 
-def _fold(
+def _touch_rules(
     train: pd.DataFrame,
-    test: pd.DataFrame,
-    *,
-    features: Sequence[str] = FEATURES,
-    ridge: float = 1.0,
-    level: float = 0.9,
-    cost_miss: float = 10.0,
-    cost_check: float = 1.0,
-    radius: float = 15.0,
-    n_groups: int = 1,
-    touch_rule: str = "p_capture",
-    miss_features: Sequence[str] | None = None,
-    miss_c: float = 0.3,
-    tails: str = "t",
-    miss_caught: float | None = None,
-    memo: dict | None = None,
-) -> pd.DataFrame:
-    """The held-out rows of :func:`run_study`'s scale model (its ``evaluated["scale_model"]``),
-    without the constant term, the tables and the curves; ``memo`` keeps the fitted terms of a
-    training split for candidates that differ only in the touch rule."""
-    key = (tuple(sorted(set(train["dataset"]))), tuple(features), ridge, level, n_groups, tails)
-    memo = {} if memo is None else memo
+    touch_rule: str,
+    miss_features: tuple[str, ...],
+    miss_c: float,
+    cost_miss: float,
+    cost_check: float,
+    radius: float,
+    miss_caught: float | None,
+) -> dict[str, MissModel]:
+    """The P(miss) rules of ``touch_rule="miss_model"`` (:func:`fit_rules`), else none."""
+    if touch_rule != "miss_model":
+        return {}
+    return fit_rules(train, features=miss_features, c=miss_c, cost_miss=cost_miss,
+                     cost_check=cost_check, radius=radius, caught=miss_caught)  # fmt: skip
+
+
+def _thresholds(
+    tr: pd.DataFrame, radius: float, cost_miss: float, cost_check: float
+) -> dict[str, float]:
+    """Per CPD method, the P(capture) threshold of :func:`choose_threshold` on evaluated training
+    rows (fitted ones only: the rest are checked anyway)."""
+    ok = tr[tr["status"] == "ok"]
+    costs = dict(cost_miss=cost_miss, cost_check=cost_check)
+    return {
+        str(m): choose_threshold(g["p_capture"].to_numpy(float), _miss_of(g, radius), **costs)
+        for m, g in ok.groupby("cpd_method")
+    }
+
+
+@functools.cache
+def _study_defaults() -> dict[str, Any]:
+    """:func:`run_study`'s keyword settings and their defaults."""
+    sig = inspect.signature(run_study).parameters.values()
+    return {p.name: p.default for p in sig if p.kind is p.KEYWORD_ONLY}
+
+
+def _fold(train: pd.DataFrame, test: pd.DataFrame, memo: dict, **settings: Any) -> pd.DataFrame:
+    """The held-out rows of :func:`run_study`'s scale model (its ``evaluated["scale_model"]``)
+    for ``settings`` (its keyword arguments), without the constant term, the tables and the
+    curves; ``memo`` keeps the fitted terms of a training split for candidates that differ only
+    in the touch rule."""
+    defaults = _study_defaults()
+    unknown = sorted(set(settings) - set(defaults))
+    if unknown:
+        why = f"not a setting of run_study ({', '.join(sorted(defaults))})"
+        raise InputError(unknown[0], settings[unknown[0]], why)
+    s = defaults | settings
+    features, radius = tuple(s["features"]), float(s["radius"])
+    key = (tuple(sorted(set(train["dataset"]))), features, s["ridge"], s["level"],
+           s["n_groups"], s["tails"])  # fmt: skip
     if key not in memo:
-        memo[key] = fit_terms(
-            train, features=features, ridge=ridge, level=level, n_groups=n_groups, tails=tails
-        )
-    terms = memo[key]
-    chosen = {m: t["scale_model"] for m, t in terms.items()}
-    th: dict[str, float] = {}
-    rules = {}
-    if touch_rule == "miss_model":
-        rules = fit_rules(train, features=tuple(miss_features or features), c=miss_c,
-                          cost_miss=cost_miss, cost_check=cost_check, radius=radius,
-                          caught=miss_caught)  # fmt: skip
-    tr = evaluate(train, chosen, radius=radius) if set(chosen) - set(rules) else train.iloc[:0]
-    for m, g in tr[tr["status"] == "ok"].groupby("cpd_method"):
-        th[str(m)] = choose_threshold(g["p_capture"].to_numpy(float), _miss_of(g, radius),
-                                      cost_miss=cost_miss, cost_check=cost_check)  # fmt: skip
+        memo[key] = fit_terms(train, features=features, ridge=s["ridge"], level=s["level"],
+                              n_groups=s["n_groups"], tails=s["tails"])  # fmt: skip
+    chosen = {m: t["scale_model"] for m, t in memo[key].items()}
+    rules = _touch_rules(train, s["touch_rule"], tuple(s["miss_features"] or features), s["miss_c"],
+                         s["cost_miss"], s["cost_check"], radius, s["miss_caught"])  # fmt: skip
+    need = set(chosen) - set(rules)  # methods that a threshold decides
+    tr = evaluate(train, chosen, radius=radius) if need else train.iloc[:0]
+    th = _thresholds(tr, radius, s["cost_miss"], s["cost_check"])
     return with_checks(evaluate(test, chosen, radius=radius), th, rules)
 
 
@@ -664,12 +669,12 @@ def cross_validate(
         raise InputError("train", datasets, "cross-validation needs at least three datasets")
     rows, memo = [], {}
     for name, kw in candidates.items():
-        args = dict(common) | dict(kw) | {"memo": memo}
+        args = dict(common) | dict(kw)
         radius = float(args.get("radius", 15.0))
         parts, least = [], {}
         for d in datasets:
             hold = (train["dataset"] == d).to_numpy()
-            ev = _fold(train[~hold], train[hold], **args)
+            ev = _fold(train[~hold], train[hold], memo, **args)
             parts.append(ev)
             for m, g in ev.groupby("cpd_method"):
                 least.setdefault(str(m), []).append(_least_sent(g, radius, share))
