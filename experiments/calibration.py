@@ -188,13 +188,15 @@ def _cross_validate(train: pd.DataFrame, cv: dict, study: dict) -> pd.DataFrame:
     """``calibration.cv``: leave one training dataset out per candidate (name -> settings that
     replace the study's: features, touch_features, caught, n_groups, tails, touch_rule); writes
     cv.csv and cv.md (the ``all`` rows and the per-scenario 90 % coverage)."""
+    from pepperjax import ConfigError
     from pepperjax.posterior import calibration
 
     cands = {}
     for name, kw in cv.items():
         unknown = sorted(set(kw or {}) - set(_CV_KEYS))
         if unknown:
-            raise ValueError(f"calibration.cv.{name}.{unknown[0]}: unknown; {sorted(_CV_KEYS)}")
+            raise ConfigError(f"calibration.cv.{name}.{unknown[0]}", kw[unknown[0]],
+                              f"unknown; one of {sorted(_CV_KEYS)}")  # fmt: skip
         items = (kw or {}).items()
         cands[str(name)] = {_CV_KEYS[k]: tuple(v) if isinstance(v, list) else v for k, v in items}
     t0 = time.perf_counter()
