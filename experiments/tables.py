@@ -39,11 +39,12 @@ def run(cfg: Any) -> dict[str, Any]:
         from pepperjax import ConfigError
 
         raise ConfigError("scenario", scenario, "expected prototype1 (or none: the angle test)")
-    res = run_estimates(plain)
     pcfg = pipeline_config(plain)
     # truth and cutting-point rules: configured, else the rig profile's (ideal: exact + axis)
     rig = profiles.from_config(plain.get("rig"))
     truth, stem = ev.resolve_rules(cfg.evaluation.get("truth"), cfg.stem.definition, rig)
+    ev.check_stem_model(stem, pcfg.model)  # before the estimation, not after it
+    res = run_estimates(plain)
     rows = ev.with_rules(res.rows, res.estimates, res.measurements, pcfg.model,
                       truth, stem)  # fmt: skip
     out = Path.cwd()

@@ -113,6 +113,9 @@ def test_code_offset_points_towards_the_sensor_and_rules_recompute_errors():
     assert n["ex_mm"].iloc[0] == pytest.approx(3.0) and n["ez_mm"].iloc[0] == 0.0
     with pytest.raises(Exception, match=r"evaluation\.truth"):
         _truth.apply_rules(rows, truth="set")
+    with pytest.raises(Exception, match=r"stem\.definition.*r_top"):  # not NaN errors in silence
+        _truth.with_rules(rows, [], {}, object(), stem="code")
+    _truth.check_stem_model("code", _Cone())  # the cone has r_top: accepted
 
 
 def test_rig_config_selects_the_dataset_and_the_rules():

@@ -48,7 +48,7 @@ from ._template import (
     template_rows,
     template_score,
 )
-from ._truth import apply_rules, resolve_rules, with_rules
+from ._truth import apply_rules, check_stem_model, resolve_rules, with_rules
 
 __all__ = [
     "AXES",
@@ -65,6 +65,7 @@ __all__ = [
     "DatasetRun",
     "apply_rules",
     "axis_errors",
+    "check_stem_model",
     "collect_sweep",
     "compare_table_3_2",
     "compare_table_3_3",

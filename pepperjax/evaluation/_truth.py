@@ -34,6 +34,7 @@ __all__ = [
     "STEM_DEFINITIONS",
     "TRUTH_RULES",
     "apply_rules",
+    "check_stem_model",
     "code_offset",
     "nominal_truth_platform",
     "resolve_rules",
@@ -149,12 +150,25 @@ def with_rules(
     truth: str = "exact",
     stem: str = "axis",
 ) -> pd.DataFrame:
-    """:func:`apply_rules` on a results table, computing the :func:`rule_columns` it needs."""
+    """:func:`apply_rules` on a results table, computing the :func:`rule_columns` it needs.
+
+    ``stem="code"`` needs a model with a top radius (``r_top``, the thesis's cone, or
+    ``radius``); any other model is refused rather than scored as NaN."""
     if truth == "exact" and stem == "axis":
         return apply_rules(rows, truth=truth, stem=stem)
+    check_stem_model(stem, model)
     rc = rule_columns(estimates, measurements, model)
     merged = rows.merge(rc, on=["measurement_id", "method"], how="left")
     return apply_rules(merged, truth=truth, stem=stem)
+
+
+def check_stem_model(stem: str, model: Any) -> None:
+    """Raise :class:`InputError` when ``stem="code"`` meets a model without a top radius
+    (``r_top``, the thesis's cone, or ``radius``): its cutting point is not defined there."""
+    if stem == "code" and not any(hasattr(model, k) for k in ("r_top", "radius")):
+        why = (f"the thesis code's cutting point needs a model with r_top (model=cone); "
+               f"{type(model).__name__} has none: use stem.definition=axis")  # fmt: skip
+        raise InputError("stem.definition", stem, why)
 
 
 def resolve_rules(truth: str | None, stem: str | None, rig: Any = None) -> tuple[str, str]:
