@@ -473,13 +473,22 @@ def touch_curves(
         if np.isfinite(g["p_miss"]).all():
             scores["P(miss) model"] = g["p_miss"].to_numpy(float)
         for name, sc in scores.items():
-            for t in np.unique(np.concatenate([sc, [np.inf]])):
-                sent = forced | (sc >= t)
-                rows.append(
-                    dict(cpd_method=m, score=name, threshold=float(t), sent=float(sent.mean()),
-                         caught=float(sent[miss].mean()) if miss.any() else float("nan"))
-                )  # fmt: skip
+            for t, sent, caught in _sweep(sc, forced, miss):
+                rows.append(dict(cpd_method=m, score=name, threshold=t, sent=sent, caught=caught))
     return pd.DataFrame(rows)
+
+
+def _sweep(
+    score: np.ndarray, forced: np.ndarray, miss: np.ndarray
+) -> list[tuple[float, float, float]]:
+    """``(threshold, sent, caught)`` of a check when ``score >= threshold`` (the ``forced``
+    always), over every threshold: the score's values and ``inf``."""
+    out = []
+    for t in np.unique(np.concatenate([score, [np.inf]])):
+        sent = forced | (score >= t)
+        caught = float(sent[miss].mean()) if miss.any() else float("nan")
+        out.append((float(t), float(sent.mean()), caught))
+    return out
 
 
 @dataclasses.dataclass
@@ -575,13 +584,8 @@ def _least_sent(ev: pd.DataFrame, radius: float, share: float) -> float:
         return float("nan")
     p_miss = ev["p_miss"].to_numpy(float)
     sc = p_miss if np.isfinite(p_miss).all() else 1.0 - ev["p_capture"].to_numpy(float)
-    sc = np.where((ev["status"] != "ok").to_numpy(), np.inf, sc)
-    best = 1.0
-    for t in np.unique(sc):
-        sent = sc >= t
-        if sent[miss].mean() >= share:
-            best = min(best, float(sent.mean()))
-    return best
+    forced = (ev["status"] != "ok").to_numpy()
+    return min([sent for _, sent, caught in _sweep(sc, forced, miss) if caught >= share] + [1.0])
 
 
 def _touch_rules(
