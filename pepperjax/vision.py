@@ -306,9 +306,10 @@ def _area_open(mask: np.ndarray, min_area: int) -> np.ndarray:
     return morphology.remove_small_objects(mask, max_size=min_area - 1, connectivity=2)
 
 
-def _area_close(mask: np.ndarray, max_area: int) -> np.ndarray:
-    """Keep only the 8-connected components of at most ``max_area`` px."""
-    return mask & ~morphology.remove_small_objects(mask, max_size=max_area, connectivity=2)
+def _small_components(mask: np.ndarray, max_area: int) -> np.ndarray:
+    """Keep only the 8-connected components of at most ``max_area`` px (what
+    :func:`_area_open` removes at ``max_area + 1``)."""
+    return mask & ~_area_open(mask, max_area + 1)
 
 
 def gray(rgb: ArrayLike) -> Float[np.ndarray, "H W"]:
@@ -424,7 +425,7 @@ def segment(
     params, px = _pixel_params(params, rgb)
     scene = background_mask(rgb, params)
     hot = hotspot_mask(rgb, scene, params)
-    glare = hot if px.hotspot_max_area is None else _area_close(hot, px.hotspot_max_area)
+    glare = hot if px.hotspot_max_area is None else _small_components(hot, px.hotspot_max_area)
     filled = fill_hotspots(rgb, glare, params)
     s = saturation(filled)
     m = (s > params.s_low) & (s <= params.s_high) & scene & (glare | ~hot)
